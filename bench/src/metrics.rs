@@ -74,6 +74,28 @@ fn compute(m: &MetricDecl, r: &ControllerReport, summary: &Summary) -> (Option<f
                 "CRC and length failures seen by the controller's drivers".into(),
             )
         }
+        "controller" => {
+            let Some(name) = m.signal.as_deref() else {
+                return (
+                    None,
+                    "metric kind controller needs `signal` (the controller's figure)".into(),
+                );
+            };
+            match r.controller_metrics.iter().find(|(n, _)| *n == name) {
+                Some(&(_, v)) => (Some(v), format!("reported by the controller as '{name}'")),
+                None => (
+                    None,
+                    format!(
+                        "the controller reports no '{name}' (it reports: {})",
+                        r.controller_metrics
+                            .iter()
+                            .map(|(n, _)| *n)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ),
+            }
+        }
         "frames_lost" => (
             Some(summary.frames.lost as f64),
             "frames lost by the E2E counters".into(),

@@ -208,6 +208,8 @@ pub struct ControllerReport {
     pub health: Vec<(String, &'static [u32], drivers::devices::DriverHealth)>,
     /// Bus time at the first cycle's deadline, ns (the run's t = 0).
     pub t0_ns: u64,
+    /// What the controller accumulated on line ([`Controller::metrics`]).
+    pub controller_metrics: Vec<(&'static str, f64)>,
 }
 
 impl ControllerSide {
@@ -551,6 +553,7 @@ impl ControllerSide {
             record_dropped: self.recorder.dropped(),
             health,
             t0_ns: t0,
+            controller_metrics: self.controller.metrics(),
         })
     }
 

@@ -124,7 +124,8 @@ pub struct MetricDecl {
     /// `rise_time`, `overshoot`, `settling_time`, `tracking_rms`, `missed_cycles_pct`,
     /// `jitter_p99_us`, `latency_p99_us`, and the fault-detection counts `alarms`,
     /// `watchdog_trips`, `e2e_errors` (CRC and length failures seen by the controller),
-    /// `frames_lost`.
+    /// `frames_lost`, and `controller` (a figure the controller computed on
+    /// line, named by `signal`).
     pub kind: String,
     /// State signal the metric is computed on (step and tracking metrics).
     #[serde(default)]
@@ -311,6 +312,7 @@ pub fn parse(text: &str, file: &str) -> Result<LoadedScenario, ScenarioError> {
             "watchdog_trips",
             "e2e_errors",
             "frames_lost",
+            "controller",
         ];
         if !KINDS.contains(&m.kind.as_str()) {
             return Err(invalid(

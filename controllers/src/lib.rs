@@ -47,4 +47,10 @@ pub trait Controller: Send {
     fn process(&mut self, t_s: f64, reference: &[f64], state: &[f64], commands: &mut [f64]);
     /// Called once after the last cycle.
     fn stop(&mut self) {}
+    /// Figures the law accumulated on line (costs, residues, estimator errors),
+    /// read once after [`Controller::stop`]: `(name, value)`, SI, unit in the
+    /// name. A scenario bounds them with `kind = "controller"` metrics.
+    fn metrics(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
 }
