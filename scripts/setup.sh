@@ -4,7 +4,7 @@
 # rt-tests (cyclictest) and can-utils for the benchmarks and the vcan guest,
 # qemu and friends for the kernel-vcan guest. PyPI: the outside peers the
 # tests check against (python-can, cantools, mcap, msgpack; numpy and scipy
-# for the FRF cross-check). fontconfig/freetype and DejaVu: text in the Bode plots.
+# for the FRF cross-check, python-control for the robust-design checks). fontconfig/freetype and DejaVu: text in the Bode plots.
 set -euo pipefail
 APT_PKGS=(libopenblas-dev libgfortran-12-dev pkg-config rt-tests can-utils qemu-system-x86 busybox-static kmod cpio iproute2 gcc libfontconfig1-dev libfreetype-dev fonts-dejavu-core)
 missing=()
@@ -17,8 +17,8 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
-PY_PKGS=(python-can msgpack cantools mcap numpy scipy)
-if ! python3 -c "import can, msgpack, cantools, mcap, numpy, scipy" 2>/dev/null; then
+PY_PKGS=(python-can msgpack cantools mcap numpy scipy control)
+if ! python3 -c "import can, msgpack, cantools, mcap, numpy, scipy, control" 2>/dev/null; then
   echo "setup: pip install ${PY_PKGS[*]}" >&2
   python3 -m pip install -q --disable-pip-version-check "${PY_PKGS[@]}"
 fi
