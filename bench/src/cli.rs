@@ -98,8 +98,13 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         amplitude: f64,
         /// Peak of the multisine on the shaker, in its unit (N).
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 20.0)]
         shaker_amplitude: f64,
+        /// Highest line of the shaker's multisine, Hz: P1 is estimated on the
+        /// grid up to here (above it the mounts isolate the payload and the
+        /// response is below the sensor's noise).
+        #[arg(long, default_value_t = 120.0)]
+        shaker_max_hz: f64,
         /// Phases: `random` (seeded) or `schroeder`.
         #[arg(long, default_value = "random")]
         phases: String,
@@ -281,6 +286,7 @@ fn real_main() -> Result<i32> {
             transient,
             amplitude,
             shaker_amplitude,
+            shaker_max_hz,
             phases,
             band_gain,
             inputs,
@@ -299,6 +305,7 @@ fn real_main() -> Result<i32> {
             opts.transient_periods = transient;
             opts.amplitude = amplitude;
             opts.shaker_amplitude = shaker_amplitude;
+            opts.shaker_max_hz = shaker_max_hz;
             opts.phases = match phases.as_str() {
                 "random" => calibration::multisine::PhaseKind::Random { seed: 1 },
                 "schroeder" => calibration::multisine::PhaseKind::Schroeder,

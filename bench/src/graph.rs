@@ -7,7 +7,9 @@ use crate::BenchError;
 use controllers::fin_position::{FinPositionController, FinPositionParams};
 use controllers::reference::Profile;
 use controllers::Controller;
-use drivers::devices::mivida::{MividaAccelDriver, MividaPmaConfig, MividaPmaDriver};
+use drivers::devices::mivida::{
+    MividaAccelDriver, MividaPmaConfig, MividaPmaDriver, MividaShakerDriver,
+};
 use drivers::devices::{AccelerometerDriver, DeviceDriver, FinServoDriver};
 use plant_emulators::fin_rig::{FinRig, FinRigConfig, FinRigParams};
 use plant_emulators::mivida::{MividaConfig, MividaParams, MividaPlatform};
@@ -32,6 +34,7 @@ pub fn drivers(sc: &LoadedScenario) -> Vec<Box<dyn DeviceDriver>> {
             "fin_servo" => v.push(Box::new(FinServoDriver::new(&d.name))),
             "accelerometer" => v.push(Box::new(AccelerometerDriver::new(&d.name))),
             "mivida_accel" => v.push(Box::new(MividaAccelDriver::new(&d.name))),
+            "mivida_shaker" => v.push(Box::new(MividaShakerDriver::new(&d.name))),
             // A bad geometry is reported by `controller` and `emulator` (mivida_pma_config).
             "mivida_pmas" => {
                 if let Ok(d) = mivida_pma_config(sc).and_then(|cfg| {
@@ -57,6 +60,9 @@ pub fn dbc_senders(sc: &LoadedScenario) -> Vec<&'static str> {
     }
     if sc.has_device("mivida_accel") {
         s.push("MividaAccel");
+    }
+    if sc.has_device("mivida_shaker") {
+        s.push("MividaShaker");
     }
     if sc.has_device("mivida_pmas") {
         s.extend([
@@ -135,7 +141,10 @@ pub fn reference(sc: &LoadedScenario) -> Result<Profile, BenchError> {
 /// The emulator side's node: every emulated device of the scenario, on one physics world.
 /// `None` when every device is external.
 pub fn emulator(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchError> {
-    if sc.has_device("mivida_pmas") || sc.has_device("mivida_accel") {
+    if sc.has_device("mivida_pmas")
+        || sc.has_device("mivida_accel")
+        || sc.has_device("mivida_shaker")
+    {
         return mivida_platform(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
     }
     fin_rig(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>))
@@ -146,7 +155,8 @@ pub fn emulator(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchE
 pub fn mivida_platform(sc: &LoadedScenario) -> Result<Option<MividaPlatform>, BenchError> {
     let emulate_pmas = sc.is_emulated("mivida_pmas");
     let emulate_accel = sc.is_emulated("mivida_accel");
-    if !emulate_pmas && !emulate_accel {
+    let emulate_shaker = sc.is_emulated("mivida_shaker");
+    if !emulate_pmas && !emulate_accel && !emulate_shaker {
         return Ok(None);
     }
     let params: MividaParams = parse_table(sc, "emulator", &sc.scenario.emulator)?;
@@ -154,6 +164,7 @@ pub fn mivida_platform(sc: &LoadedScenario) -> Result<Option<MividaPlatform>, Be
         params,
         emulate_pmas,
         emulate_accel,
+        emulate_shaker,
         cycle_s: 1.0 / sc.scenario.cycle_hz,
         seed: sc.scenario.seed,
     };

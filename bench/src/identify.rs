@@ -56,6 +56,8 @@ pub struct IdentifyOptions {
     pub amplitude: f64,
     /// Peak of the shaker's excitation, in its unit.
     pub shaker_amplitude: f64,
+    /// Highest line of the shaker's multisine, Hz (P1's grid ends there).
+    pub shaker_max_hz: f64,
     /// Phases of the multisine.
     pub phases: PhaseKind,
     /// Lines in [lo, hi] Hz at `gain` times the others' amplitude (the
@@ -92,7 +94,8 @@ impl IdentifyOptions {
             transient_periods: 5,
             period_samples: 1000,
             amplitude: 1.0,
-            shaker_amplitude: 1.0,
+            shaker_amplitude: 20.0,
+            shaker_max_hz: 120.0,
             phases: PhaseKind::Random { seed: 1 },
             band_gain: None,
             inputs: None,
@@ -226,7 +229,12 @@ pub fn true_frfs(
         .collect();
     let mut r2 = Vec::with_capacity(freqs_hz.len() * rows.len() * cols.len());
     let mut r1 = Vec::with_capacity(freqs_hz.len() * rows.len());
-    for (p2, p1) in t.p2.iter().zip(&t.p1) {
+    // With the shaker's amplifier on the bus, P1 is identified through its
+    // command (held and applied at the next SYNC, like the PMAs'); without
+    // it, P1 is the continuous disturbance path.
+    let commanded = sc.has_device("mivida_shaker");
+    let p1_src = if commanded { &t.p1_commanded } else { &t.p1 };
+    for (p2, p1) in t.p2.iter().zip(p1_src) {
         for &i in &rows {
             for &j in &cols {
                 r2.push(p2[(i, j)]);
@@ -258,11 +266,36 @@ pub fn true_frfs(
     );
     p1.metadata.insert(
         "source".into(),
-        "emulator linearised model (exact, continuous shaker force)".into(),
+        if commanded {
+            "emulator linearised model (exact, shaker force command: ZOH and z⁻¹)"
+        } else {
+            "emulator linearised model (exact, continuous shaker force)"
+        }
+        .into(),
     );
     p1.metadata
         .insert("scenario".into(), sc.scenario.name.clone());
     Ok(Some((p2, Some(p1))))
+}
+
+/// The frequencies `keep` (indices) of `frf`.
+fn frf_subset(frf: &Frf, keep: &[usize]) -> Frf {
+    let per = frf.n_outputs() * frf.n_inputs();
+    let pick = |v: &[f64]| -> Vec<f64> {
+        keep.iter()
+            .flat_map(|&k| v[k * per..(k + 1) * per].iter().copied())
+            .collect()
+    };
+    Frf {
+        frequencies_hz: keep.iter().map(|&k| frf.frequencies_hz[k]).collect(),
+        response: keep
+            .iter()
+            .flat_map(|&k| frf.response[k * per..(k + 1) * per].iter().copied())
+            .collect(),
+        coherence: pick(&frf.coherence),
+        noise_std: pick(&frf.noise_std),
+        ..frf.clone()
+    }
 }
 
 /// The scenario's text with `[emulator.shaker] amplitude_n = 0`, when it has a shaker
@@ -416,8 +449,17 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
     }
 
     // The excitation: one period, designed once.
-    let design = |peak: f64, seed_offset: u64, shape: bool| -> Result<Multisine, BenchError> {
-        let gains: Vec<f64> = freqs
+    // P1's lines: the grid up to the shaker's highest line.
+    let p1_keep: Vec<usize> = (0..freqs.len())
+        .filter(|&k| freqs[k] <= opts.shaker_max_hz)
+        .collect();
+    let p1_bins: Vec<usize> = p1_keep.iter().map(|&k| bins[k]).collect();
+    let design = |peak: f64,
+                  seed_offset: u64,
+                  shape: bool,
+                  bins: &[usize]|
+     -> Result<Multisine, BenchError> {
+        let gains: Vec<f64> = calibration::multisine::bin_frequencies_hz(bins, n, fs)
             .iter()
             .map(|&f| match opts.band_gain {
                 Some((lo, hi, g)) if shape && f >= lo && f <= hi => g,
@@ -428,7 +470,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
             MultisineSpec {
                 period_samples: n,
                 sample_rate_hz: fs,
-                bins: bins.clone(),
+                bins: bins.to_vec(),
                 peak,
                 phases: match opts.phases {
                     PhaseKind::Random { seed } => PhaseKind::Random {
@@ -449,7 +491,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
             "P2".into(),
             inputs.clone(),
             j,
-            design(opts.amplitude, j as u64, true)?,
+            design(opts.amplitude, j as u64, true, &bins)?,
         ));
     }
     if let Some(sh) = shaker {
@@ -457,7 +499,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
             "P1".into(),
             vec![sh],
             0,
-            design(opts.shaker_amplitude, 100, false)?,
+            design(opts.shaker_amplitude, 100, false, &p1_bins)?,
         ));
     }
     // The P2 experiments run with the disturbance off: a shaker line on the
@@ -499,11 +541,8 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
         let exc = Excitation::single_channel(cmds.clone(), *j, ms.table.clone(), fs)
             .map_err(|e| BenchError::Config(e.to_string()))?;
         let run_opts = RunOptions {
-            scenario: if frf_name == "P2" {
-                quiet_scenario.clone()
-            } else {
-                opts.scenario.clone()
-            },
+            // P1 too: the programmed disturbance would add its own line.
+            scenario: quiet_scenario.clone(),
             bus: opts.bus.clone(),
             duration_s: Some(duration_s),
             out: dir.clone(),
@@ -586,7 +625,11 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
     let p2 = label(p2, "P2", in_ch.clone());
     let p1 = match (data.remove("P1"), shaker) {
         (Some(x), Some(sh)) => {
-            let p = calibration::estimate(&x, &cfg).map_err(calib_err)?;
+            let cfg1 = EstimatorConfig {
+                bins: p1_bins.clone(),
+                ..cfg.clone()
+            };
+            let p = calibration::estimate(&x, &cfg1).map_err(calib_err)?;
             Some((label(p, "P1", vec![Channel::new(sh, unit_of(sh))]), x))
         }
         _ => None,
@@ -598,15 +641,21 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
         write_data(&data_dir, "P1", x, &[sh], &outputs, &mut files)?;
     }
     calibration::quality::check_coherence(&p2, &opts.policy, opts.periods).map_err(calib_err)?;
+    // A poor P1 is refused on its own (reported, not written): P2 still stands.
+    let mut p1_refused: Option<String> = None;
     if let Some((p, _)) = &p1 {
-        calibration::quality::check_coherence(p, &opts.policy, opts.periods).map_err(calib_err)?;
+        if let Err(e) = calibration::quality::check_coherence(p, &opts.policy, opts.periods) {
+            eprintln!("identify: P1 not written: {e}");
+            p1_refused = Some(e.to_string());
+        }
     }
+    let p1 = if p1_refused.is_some() { None } else { p1 };
     write_frf(&p2, &opts.out, "frf", &mut files)?;
     if let Some((p, _)) = &p1 {
         write_frf(p, &opts.out, "p1", &mut files)?;
     }
     let (true_p2, true_p1) = match truth {
-        Some((a, b)) => (Some(a), b),
+        Some((a, b)) => (Some(a), b.map(|p| frf_subset(&p, &p1_keep))),
         None => (None, None),
     };
     if let Some(t) = &true_p2 {
@@ -652,6 +701,44 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
             },
         },
     );
+    if let (Some((p, _)), Some(t)) = (&p1, &true_p1) {
+        let rel = calibration::frf::max_rel_err_pct(p, t, opts.compare_min_coherence)
+            .map_err(calib_err)?;
+        metrics.insert(
+            "p1_max_rel_err_pct".into(),
+            match rel {
+                Some((err, f, i, _)) => MetricResult {
+                    value: Some(err),
+                    min: None,
+                    max: Some(opts.max_rel_err_pct),
+                    pass: err <= opts.max_rel_err_pct,
+                    note: format!(
+                        "largest |P̂1 − P1|/|P1| over entries with coherence ≥ {}: at {:.0} Hz, {}",
+                        opts.compare_min_coherence, freqs[f], outputs[i]
+                    ),
+                },
+                None => MetricResult {
+                    value: None,
+                    min: None,
+                    max: Some(opts.max_rel_err_pct),
+                    pass: false,
+                    note: format!("no P1 entry has coherence ≥ {}", opts.compare_min_coherence),
+                },
+            },
+        );
+    }
+    if let Some(why) = &p1_refused {
+        metrics.insert(
+            "p1_max_rel_err_pct".into(),
+            MetricResult {
+                value: None,
+                min: None,
+                max: Some(opts.max_rel_err_pct),
+                pass: false,
+                note: format!("P1 refused: {}", why.lines().next().unwrap_or("")),
+            },
+        );
+    }
     let above = p2
         .coherence
         .iter()

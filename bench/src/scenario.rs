@@ -287,7 +287,13 @@ pub fn parse(text: &str, file: &str) -> Result<LoadedScenario, ScenarioError> {
     for (i, d) in scenario.devices.iter().enumerate() {
         // mivida_accel: the MIVIDA payload accelerometer node; mivida_pmas: the
         // platform's six PMA nodes as one device (their currents share frames).
-        const KINDS: &[&str] = &["fin_servo", "accelerometer", "mivida_accel", "mivida_pmas"];
+        const KINDS: &[&str] = &[
+            "fin_servo",
+            "accelerometer",
+            "mivida_accel",
+            "mivida_pmas",
+            "mivida_shaker",
+        ];
         if !KINDS.contains(&d.kind.as_str()) {
             return Err(invalid(
                 &format!("devices[{i}].kind"),

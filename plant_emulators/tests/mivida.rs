@@ -122,6 +122,7 @@ fn simulate_p2(
         params: p.clone(),
         emulate_pmas: true,
         emulate_accel: true,
+        emulate_shaker: false,
         cycle_s,
         seed: 1,
     })
@@ -303,6 +304,7 @@ fn frames_round_trip_and_the_watchdog_zeroes_the_currents() {
         params: p.clone(),
         emulate_pmas: true,
         emulate_accel: true,
+        emulate_shaker: false,
         cycle_s: 1e-3,
         seed: 3,
     })

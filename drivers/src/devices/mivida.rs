@@ -33,7 +33,7 @@ use crate::node::Outbox;
 use crate::protocol::e2e::COUNTER_MODULUS;
 use crate::protocol::{
     MividaAccel, Pma1Status, Pma2Status, Pma3Status, Pma4Status, Pma5Status, Pma6Status, PmaCmdA,
-    PmaCmdB, ProtocolError,
+    PmaCmdB, ProtocolError, ShakerCmd,
 };
 
 /// Number of proof-mass actuators on the platform (fixed by the DBC: two
@@ -550,6 +550,75 @@ impl DeviceDriver for MividaPmaDriver {
         for k in 0..4 {
             put(commands, k, 0.0);
         }
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Shaker amplifier
+
+/// Command slots: the force the shaker adds on the base along x (N, beside
+/// its programmed disturbance), and the enable (the runner sets it for the run).
+const SHAKER_COMMANDS: &[&str] = &["shaker_force_n", "shaker_enable"];
+
+/// The inertial shaker's amplifier: one synchronous force command per cycle
+/// (SHAKER_CMD). It reports nothing: the cycle never waits for it. This is the
+/// input of the P1 identification experiment (shaker force to accelerations).
+#[derive(Debug, Clone)]
+pub struct MividaShakerDriver {
+    name: String,
+    tx_counter: u8,
+}
+
+impl MividaShakerDriver {
+    /// A driver named `name`.
+    pub fn new(name: impl Into<String>) -> Self {
+        MividaShakerDriver {
+            name: name.into(),
+            tx_counter: 0,
+        }
+    }
+}
+
+impl DeviceDriver for MividaShakerDriver {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        &[]
+    }
+    fn command_names(&self) -> &'static [&'static str] {
+        SHAKER_COMMANDS
+    }
+    fn rx_ids(&self) -> &'static [u32] {
+        &[]
+    }
+    fn begin_cycle(&mut self) {}
+    fn on_frame(&mut self, rx: &RxFrame, _state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
+        Err(ProtocolError::UnknownId { id: rx.frame.id() })
+    }
+    fn cycle_complete(&self) -> bool {
+        true
+    }
+    /// Nothing to receive: always fresh.
+    fn end_rx(&mut self) -> DriverHealth {
+        DriverHealth {
+            fresh: true,
+            ..DriverHealth::default()
+        }
+    }
+    fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
+        let f = commands.first().copied().unwrap_or(f64::NAN);
+        let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5;
+        let m = ShakerCmd {
+            shaker_enable: enable && f.is_finite(),
+            shaker_force_cmd_n: if f.is_finite() { f } else { 0.0 },
+        };
+        out.push(m.encode(self.tx_counter));
+        self.tx_counter = (self.tx_counter + 1) % COUNTER_MODULUS;
+    }
+    fn safe_commands(&self, commands: &mut [f64]) {
+        put(commands, 0, 0.0);
+        put(commands, 1, 0.0);
     }
 }
 

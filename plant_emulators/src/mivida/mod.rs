@@ -35,6 +35,10 @@ pub struct TrueFrf {
     /// P1 per frequency: 3×1, (m/s²)/N of shaker force (continuous: the
     /// shaker's force is not sampled, the accelerations are; measured sensor model).
     pub p1: Vec<DMatrix<Complex<f64>>>,
+    /// P1 through the shaker amplifier's bus command (SHAKER_CMD): 3×1, the
+    /// commanded force held (ZOH) over the cycle and applied like the PMA
+    /// commands — what `bench identify` estimates.
+    pub p1_commanded: Vec<DMatrix<Complex<f64>>>,
     /// P2 per frequency: 3×3, (m/s²)/N of commanded force channel, through
     /// the allocation, the ZOH at `cycle_s` and the command timing's delay.
     pub p2: Vec<DMatrix<Complex<f64>>>,
@@ -64,14 +68,19 @@ pub fn true_frf(
         .into_iter()
         .map(|h| h.columns(0, 1).into_owned())
         .collect();
-    let p2 = lm
-        .frf_sampled(freqs_hz, cycle_s, delay)
+    let sampled = lm.frf_sampled(freqs_hz, cycle_s, delay);
+    let p1_commanded = sampled
+        .iter()
+        .map(|h| h.columns(0, 1).into_owned())
+        .collect();
+    let p2 = sampled
         .into_iter()
         .map(|h| h.columns(1, 3).into_owned())
         .collect();
     Ok(TrueFrf {
         freqs_hz: freqs_hz.to_vec(),
         p1,
+        p1_commanded,
         p2,
     })
 }

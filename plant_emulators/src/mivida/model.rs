@@ -450,6 +450,8 @@ impl LinearModel {
 pub struct PlatformPhysics {
     model: PlatformModel,
     shaker: Shaker,
+    /// Force commanded to the shaker's amplifier over the bus, N (added to its profile).
+    shaker_cmd_n: f64,
     step_s: f64,
     steps: u64,
     q: VecQ,
@@ -469,6 +471,7 @@ impl PlatformPhysics {
         Ok(PlatformPhysics {
             model: PlatformModel::new(p)?,
             shaker: Shaker::new(&p.shaker)?,
+            shaker_cmd_n: 0.0,
             step_s: p.step_s,
             steps: 0,
             q: VecQ::zeros(),
@@ -521,6 +524,16 @@ impl PlatformPhysics {
         lim
     }
 
+    /// Set the shaker's commanded force, N, added to its programmed profile
+    /// (a non-finite value reads as 0).
+    pub fn set_shaker_command_n(&mut self, force_n: f64) {
+        self.shaker_cmd_n = if force_n.is_finite() { force_n } else { 0.0 };
+    }
+    /// The shaker's commanded force, N.
+    pub fn shaker_command_n(&self) -> f64 {
+        self.shaker_cmd_n
+    }
+
     /// The currents applied, A.
     pub fn currents_a(&self) -> [f64; PMA_COUNT] {
         self.currents_a
@@ -535,7 +548,7 @@ impl PlatformPhysics {
     fn accel(&self, t_s: f64, q: &VecQ, v: &VecQ) -> (VecQ, [bool; PMA_COUNT]) {
         let m = &self.model;
         let mut f = -(m.k * q) - (m.c * v);
-        f[BASE_X] += self.shaker.force_n(t_s);
+        f[BASE_X] += self.shaker.force_n(t_s) + self.shaker_cmd_n;
         let mut stop = [false; PMA_COUNT];
         for i in 0..PMA_COUNT {
             let li = &m.l[i];

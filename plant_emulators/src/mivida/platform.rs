@@ -27,7 +27,7 @@ use drivers::frame::RxFrame;
 use drivers::protocol::e2e::{CounterCheck, CounterStatus};
 use drivers::protocol::{
     MividaAccel, Pma1Status, Pma2Status, Pma3Status, Pma4Status, Pma5Status, Pma6Status, PmaCmdA,
-    PmaCmdB, ProtocolError, Sync,
+    PmaCmdB, ProtocolError, ShakerCmd, Sync,
 };
 use drivers::{BusNode, Outbox};
 
@@ -49,6 +49,9 @@ pub struct MividaConfig {
     pub emulate_pmas: bool,
     /// The accelerometer is emulated (send MIVIDA_ACCEL).
     pub emulate_accel: bool,
+    /// The shaker's amplifier takes SHAKER_CMD force commands (added to its
+    /// programmed profile; zero after `watchdog_cycles` SYNCs without one).
+    pub emulate_shaker: bool,
     /// SYNC period, s.
     pub cycle_s: f64,
     /// Scenario seed (accelerometer noise).
@@ -133,6 +136,7 @@ pub struct MividaPlatform {
     missed: [u32; 2],
     armed: bool,
     tripped: bool,
+    shaker: ShakerInput,
     e2e_streak: u32,
     recovery: u32,
     last_valid_ns: u64,
@@ -211,6 +215,7 @@ impl MividaPlatform {
             missed: [0; 2],
             armed: false,
             tripped: false,
+            shaker: ShakerInput::default(),
             e2e_streak: 0,
             recovery: 0,
             last_valid_ns: 0,
@@ -314,6 +319,9 @@ impl MividaPlatform {
 
     fn on_sync(&mut self, out: &mut Outbox) {
         self.stats.rig.syncs += 1;
+        if self.cfg.emulate_shaker {
+            self.shaker_on_sync();
+        }
         if self.cfg.emulate_pmas {
             if self.armed {
                 let mut all_fresh = true;
@@ -554,6 +562,80 @@ impl MividaPlatform {
     }
 }
 
+/// The shaker amplifier's command input (SHAKER_CMD), applied at SYNC.
+#[derive(Debug, Clone, Copy, Default)]
+struct ShakerInput {
+    counter: CounterCheck,
+    pending_n: f64,
+    pending_enable: bool,
+    fresh: bool,
+    missed: u32,
+    /// Zero force is being held because commands stopped.
+    timed_out: bool,
+}
+
+impl MividaPlatform {
+    fn on_shaker_command(&mut self, rx: &RxFrame) {
+        let (m, counter) = match ShakerCmd::decode(&rx.frame) {
+            Ok(v) => v,
+            Err(ProtocolError::CrcMismatch { .. }) => {
+                self.stats.rig.crc_errors += 1;
+                self.push_event(RigEventKind::E2eFailure(E2eFailure::Crc));
+                return;
+            }
+            Err(_) => {
+                self.stats.rig.malformed_frames += 1;
+                self.push_event(RigEventKind::E2eFailure(E2eFailure::Malformed));
+                return;
+            }
+        };
+        match self.shaker.counter.check(counter) {
+            CounterStatus::Initial | CounterStatus::Ok => {}
+            CounterStatus::Repeated => {
+                self.stats.rig.counter_errors += 1;
+                self.push_event(RigEventKind::E2eFailure(E2eFailure::CounterRepeated));
+                return;
+            }
+            CounterStatus::Lost(n) => {
+                self.stats.rig.counter_errors += 1;
+                self.push_event(RigEventKind::E2eFailure(E2eFailure::CounterLost(n)));
+            }
+        }
+        self.stats.rig.commands_ok += 1;
+        self.shaker.fresh = true;
+        self.shaker.pending_n = m.shaker_force_cmd_n;
+        self.shaker.pending_enable = m.shaker_enable;
+        if self.cfg.params.command_timing == CommandTiming::OnReceipt {
+            self.apply_shaker();
+        }
+    }
+
+    /// Synchronous command: the force received in the last cycle applies from
+    /// this SYNC; after `watchdog_cycles` SYNCs without one, zero.
+    fn shaker_on_sync(&mut self) {
+        if self.shaker.fresh {
+            self.shaker.missed = 0;
+            self.shaker.timed_out = false;
+        } else {
+            self.shaker.missed = self.shaker.missed.saturating_add(1);
+            if self.shaker.missed >= self.cfg.params.watchdog_cycles {
+                self.shaker.timed_out = true;
+            }
+        }
+        self.shaker.fresh = false;
+        self.apply_shaker();
+    }
+
+    fn apply_shaker(&mut self) {
+        let f = if self.shaker.pending_enable && !self.shaker.timed_out {
+            self.shaker.pending_n
+        } else {
+            0.0
+        };
+        self.physics.set_shaker_command_n(f);
+    }
+}
+
 impl BusNode for MividaPlatform {
     fn name(&self) -> &str {
         "mivida_platform"
@@ -585,6 +667,8 @@ impl BusNode for MividaPlatform {
             self.on_command(rx, 0);
         } else if self.cfg.emulate_pmas && id == PmaCmdB::ID {
             self.on_command(rx, 1);
+        } else if self.cfg.emulate_shaker && id == ShakerCmd::ID {
+            self.on_shaker_command(rx);
         }
     }
 
