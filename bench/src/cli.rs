@@ -98,12 +98,12 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         amplitude: f64,
         /// Peak of the multisine on the shaker, in its unit (N).
-        #[arg(long, default_value_t = 20.0)]
+        #[arg(long, default_value_t = 30.0)]
         shaker_amplitude: f64,
         /// Highest line of the shaker's multisine, Hz: P1 is estimated on the
         /// grid up to here (above it the mounts isolate the payload and the
         /// response is below the sensor's noise).
-        #[arg(long, default_value_t = 120.0)]
+        #[arg(long, default_value_t = 100.0)]
         shaker_max_hz: f64,
         /// Phases: `random` (seeded) or `schroeder`.
         #[arg(long, default_value = "random")]

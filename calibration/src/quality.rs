@@ -10,8 +10,12 @@ pub struct CoherencePolicy {
     /// Coherence γ² below this counts as poor (a per-period signal-to-noise
     /// measure: it does not grow with the number of periods)...
     pub min_coherence: f64,
-    /// ...unless averaging brought the estimate's relative noise std
-    /// (noise_std / |P|, which falls as 1/√periods) down to this.
+    /// ...unless averaging brought the estimate's noise std, relative to the
+    /// largest |P| of the matrix at that frequency (it falls as 1/√periods),
+    /// down to this. Relative to the matrix, not to the entry: a coupling 30 dB
+    /// below the diagonal is known well enough for design once its absolute
+    /// uncertainty is small at the matrix's scale, even where its own
+    /// coherence is poor; for the largest entry the two are the same.
     pub max_rel_noise_std: f64,
     /// Largest fraction of the significant (frequency, pair) entries allowed to be poor.
     pub max_poor_fraction: f64,
@@ -22,7 +26,7 @@ pub struct CoherencePolicy {
 }
 
 impl Default for CoherencePolicy {
-    /// γ² ≥ 0.9, or a relative noise std ≤ 2 %, on at least 95 % of the
+    /// γ² ≥ 0.9, or a noise std ≤ 2 % of the matrix's largest entry, on at least 95 % of the
     /// entries above 1 % of the matrix's largest.
     fn default() -> Self {
         CoherencePolicy {
@@ -69,7 +73,7 @@ pub fn poor_bands(frf: &Frf, policy: &CoherencePolicy) -> (Vec<PoorBands>, usize
                 let k = frf.index(f, i, j);
                 let significant = frf.response[k].norm() >= policy.significance_floor * scale_f;
                 let hz = frf.frequencies_hz[f];
-                let rel_std = frf.noise_std[k] / frf.response[k].norm();
+                let rel_std = frf.noise_std[k] / scale_f;
                 let bad = significant
                     && frf.coherence[k] < policy.min_coherence
                     && (rel_std.is_nan() || rel_std > policy.max_rel_noise_std);
@@ -127,7 +131,7 @@ pub fn check_coherence(
         return Ok(());
     }
     let mut msg = format!(
-        "{}: coherence below {} with a relative noise std above {} % on {poor} of {judged} significant entries ({:.1} %, at most {:.1} % allowed); not writing this FRF.",
+        "{}: coherence below {} with a noise std above {} % of the matrix's largest entry on {poor} of {judged} significant entries ({:.1} %, at most {:.1} % allowed); not writing this FRF.",
         frf.name,
         policy.min_coherence,
         100.0 * policy.max_rel_noise_std,

@@ -9,16 +9,27 @@ use controllers::{Controller, FinPositionController, FinPositionParams, Profile}
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Count only on the test's own thread (the harness allocates on its own).
+    static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if ON.try_with(|c| c.get()).unwrap_or(false) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         System.alloc(l)
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
         System.dealloc(p, l)
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         System.realloc(p, l, n)
     }
 }
@@ -38,6 +49,7 @@ fn process_and_value_do_not_allocate() {
     c.start();
     let mut u = [0.0];
     let mut y = 0.0;
+    ON.with(|c| c.set(true));
     let before = ALLOCS.load(Ordering::SeqCst);
     for k in 0..2000 {
         let t = k as f64 * 1e-3;
@@ -46,6 +58,7 @@ fn process_and_value_do_not_allocate() {
         y += 0.5 * (u[0] - y);
     }
     let after = ALLOCS.load(Ordering::SeqCst);
+    ON.with(|c| c.set(false));
     assert_eq!(after - before, 0, "allocations on the hot path");
     assert!(y.is_finite());
 }

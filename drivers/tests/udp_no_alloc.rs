@@ -11,17 +11,28 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Count only on the test's own thread (the harness allocates on its own).
+    static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if ON.try_with(|c| c.get()).unwrap_or(false) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 // SAFETY: forwards to the system allocator, only counting calls.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         System.alloc(layout)
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         System.dealloc(ptr, layout)
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         System.realloc(ptr, layout, new_size)
     }
 }
@@ -49,6 +60,8 @@ fn send_and_recv_do_not_allocate() {
     a.send(&frames[0]).unwrap();
     b.recv_until(b.now_ns() + 1_000_000_000).unwrap().unwrap();
 
+    ON.with(|c| c.set(true));
+
     let before = ALLOCS.load(Ordering::Relaxed);
     let mut received = 0usize;
     for i in 0..200 {
@@ -62,6 +75,7 @@ fn send_and_recv_do_not_allocate() {
         assert!(a.recv_until(a.now_ns() + 100_000).unwrap().is_none());
     }
     let allocs = ALLOCS.load(Ordering::Relaxed) - before;
+    ON.with(|c| c.set(false));
     assert_eq!(received, 200);
     assert_eq!(
         allocs, 0,

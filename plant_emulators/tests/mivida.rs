@@ -223,7 +223,12 @@ fn p2_from_the_discretised_model_matches_the_nonlinear_emulator() {
 
 #[test]
 fn end_stops_limit_the_stroke() {
-    let p = params();
+    // A PMA driven to its end-stop: the scenario's 0.6 A limit (the bus
+    // command's range) keeps it short of the stop, so this test raises it.
+    let mut p = params();
+    for pm in &mut p.pmas {
+        pm.current_limit_a = 2.0;
+    }
     let pm = &p.pmas[0];
     let k = pm.stiffness_n_per_m();
     let f = pm.force_constant_n_per_a * pm.current_limit_a;

@@ -12,16 +12,27 @@ use plant_emulators::fin_rig::{FinRig, FinRigConfig};
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Count only on the test's own thread (the harness allocates on its own).
+    static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if ON.try_with(|c| c.get()).unwrap_or(false) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         System.alloc(l)
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
         System.dealloc(p, l)
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         System.realloc(p, l, n)
     }
 }
@@ -40,6 +51,7 @@ fn rig_cycle_does_not_allocate() {
         source: TimestampSource::Virtual,
     };
     rig.advance_to(0, &mut out);
+    ON.with(|c| c.set(true));
     let before = ALLOCS.load(Ordering::SeqCst);
     for k in 0..2000u64 {
         let t = k * 1_000_000;
@@ -62,6 +74,7 @@ fn rig_cycle_does_not_allocate() {
         while rig.events().pop().is_some() {}
     }
     let after = ALLOCS.load(Ordering::SeqCst);
+    ON.with(|c| c.set(false));
     assert_eq!(after - before, 0, "allocations on the rig's hot path");
     assert!(rig.stats().watchdog_trips > 0 && rig.stats().crc_errors > 0);
 }

@@ -338,15 +338,15 @@ fn truncated_mismatched_and_non_finite_frf_files_refused() {
 }
 
 /// MIVIDA over the simulated bus (virtual time) against the emulator's exact
-/// P2. Experiment: 3 channels × (5 transient + 20 averaged) periods of 1 s =
-/// 75 s of bus time (≈ 7 s wall in release). Multisine peak 3 N per force
+/// P2 and P1. Experiment: 3 force channels and the shaker × (5 transient + 40
+/// averaged) periods of 1 s = 180 s of bus time (≈ 8 s wall in release). Multisine peak 3 N per force
 /// channel, the lines in 10–40 Hz (the PMAs' ≈ 25 Hz resonance, where their
 /// velocity-squared damping and cubic stiffness are excited: at 1 N flat the
 /// diagonal there is off by 3–5 % with a noise std of 0.05 %) at 0.1× the others'
 /// amplitude, so the PMAs stay in their small-signal range.
 /// Checked: outside 10–40 Hz every entry with γ² ≥ 0.99 whose estimated
 /// relative noise std is ≤ 1/3 % (the SNR a 1 % claim needs: an entry at
-/// exactly γ² = 0.99 from 20 periods has 2.3 %) is within 1 % (measured 0.34 %
+/// exactly γ² = 0.99 from 40 periods has 1.6 %) is within 1 % (measured 0.34 %
 /// over 1385 entries), and every entry with γ² ≥ 0.99 there is within
 /// 1 % + 3 σ. docs/identification.md has the figures.
 #[test]
@@ -363,7 +363,7 @@ fn mivida_identified_within_1pct_where_coherent_outside_the_pma_band() {
         "--band-gain",
         "10:40:0.1",
         "--periods",
-        "20",
+        "40",
         "--out",
         &out,
     ]);
@@ -375,7 +375,7 @@ fn mivida_identified_within_1pct_where_coherent_outside_the_pma_band() {
     let s = common::summary(dir.path());
     for (name, m) in s["metrics"].as_object().expect("metrics") {
         assert!(
-            m["pass"] == true || name == "frf_max_rel_err_pct",
+            m["pass"] == true || name == "frf_max_rel_err_pct" || name == "p1_max_rel_err_pct",
             "metric {name} failed: {m}\n{}",
             common::text(&o)
         );
@@ -424,6 +424,31 @@ fn mivida_identified_within_1pct_where_coherent_outside_the_pma_band() {
     );
     assert!(n_snr >= 1200, "only {n_snr} high-SNR coherent entries");
     assert!(worst_snr <= 0.01, "worst {:.3} %", 100.0 * worst_snr);
+    // P1 (shaker multisine, 30 N, lines to 100 Hz): the shaker's own axis
+    // where coherent is within 1 % + 3 σ of the model's P1 through the same
+    // ZOH and delay. The y and z couplings are below the sensor's noise.
+    let p1 = calibration::frf_file::load(&dir.path().join("p1.json")).expect("p1.json");
+    let t1 = calibration::frf_file::load(&dir.path().join("true-p1.json")).expect("true-p1.json");
+    assert_eq!(p1.frequencies_hz, t1.frequencies_hz);
+    let mut n_p1 = 0;
+    for f in 0..p1.frequencies_hz.len() {
+        let k = p1.index(f, 0, 0);
+        if p1.coherence[k] < 0.99 {
+            continue;
+        }
+        let p = t1.at(f, 0, 0);
+        let rel = (p1.at(f, 0, 0) - p).norm() / p.norm();
+        let rel_std = p1.noise_std[k] / p.norm();
+        n_p1 += 1;
+        assert!(
+            rel <= 0.01 + 3.0 * rel_std,
+            "P1 {} Hz: {:.3} % off, noise std {:.3} %",
+            p1.frequencies_hz[f],
+            100.0 * rel,
+            100.0 * rel_std
+        );
+    }
+    assert!(n_p1 >= 60, "only {n_p1} coherent P1 entries on x");
     // Every diagonal entry outside the band is coherent and high-SNR (x, y, z from 41 Hz on).
     for f in 40..499 {
         for i in 0..3 {
