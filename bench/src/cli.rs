@@ -113,6 +113,12 @@ enum Command {
         /// resonance `10:40:0.1`, small-signal; docs/identification.md).
         #[arg(long)]
         band_gain: Option<String>,
+        /// `LO:HI:PEAK`: the lines in LO–HI Hz in experiments of their own at
+        /// PEAK (N), left out of the main ones, so that the large lines cannot
+        /// intermodulate through a non-linear band onto its small ones
+        /// (MIVIDA: `10:40:0.3`; docs/identification.md).
+        #[arg(long)]
+        split_band: Option<String>,
         /// Input command slots, comma-separated (default: every `*_n` command but the shaker's).
         #[arg(long, value_delimiter = ',')]
         inputs: Option<Vec<String>>,
@@ -289,6 +295,7 @@ fn real_main() -> Result<i32> {
             shaker_max_hz,
             phases,
             band_gain,
+            split_band,
             inputs,
             outputs,
             true_frf,
@@ -323,6 +330,22 @@ fn real_main() -> Result<i32> {
                         &[lo, hi, g] if lo <= hi && g.is_finite() && g >= 0.0 => Some((lo, hi, g)),
                         _ => anyhow::bail!(
                             "--band-gain {text}: LO:HI:GAIN with LO ≤ HI (Hz) and GAIN ≥ 0"
+                        ),
+                    }
+                }
+            };
+            opts.split_band = match split_band {
+                None => None,
+                Some(text) => {
+                    let v: Vec<f64> = text
+                        .split(':')
+                        .map(|x| x.trim().parse::<f64>())
+                        .collect::<Result<_, _>>()
+                        .map_err(|e| anyhow::anyhow!("--split-band {text}: {e} (LO:HI:PEAK)"))?;
+                    match v.as_slice() {
+                        &[lo, hi, p] if lo <= hi && p.is_finite() && p > 0.0 => Some((lo, hi, p)),
+                        _ => anyhow::bail!(
+                            "--split-band {text}: LO:HI:PEAK with LO ≤ HI (Hz) and PEAK > 0"
                         ),
                     }
                 }

@@ -64,6 +64,12 @@ pub struct IdentifyOptions {
     /// actuator experiments only): keeps a non-linear band (the PMA
     /// resonance) in the small-signal range while the rest gets the SNR.
     pub band_gain: Option<(f64, f64, f64)>,
+    /// Lines in [lo, hi] Hz excited in experiments of their own, at `peak`
+    /// (the actuator channels' unit), and left out of the main experiments:
+    /// the large out-of-band lines then cannot intermodulate through a
+    /// non-linear band (the PMA resonance) onto its small lines. Costs one
+    /// more experiment per channel.
+    pub split_band: Option<(f64, f64, f64)>,
     /// Input command slots (default: every command slot ending in `_n` but the shaker's).
     pub inputs: Option<Vec<String>>,
     /// Output state slots (default: every state slot ending in `_mps2`).
@@ -98,6 +104,7 @@ impl IdentifyOptions {
             shaker_max_hz: 100.0,
             phases: PhaseKind::Random { seed: 1 },
             band_gain: None,
+            split_band: None,
             inputs: None,
             outputs: None,
             shaker: None,
@@ -485,14 +492,44 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
     };
     let periods_total = opts.periods + opts.transient_periods;
     let duration_s = (periods_total * n) as f64 / fs;
+    // With a split band: the main experiments' lines and the band's.
+    let in_split = |k: usize| {
+        opts.split_band
+            .is_some_and(|(lo, hi, _)| freqs[k] >= lo && freqs[k] <= hi)
+    };
+    let main_bins: Vec<usize> = (0..bins.len())
+        .filter(|&k| !in_split(k))
+        .map(|k| bins[k])
+        .collect();
+    let band_bins: Vec<usize> = (0..bins.len())
+        .filter(|&k| in_split(k))
+        .map(|k| bins[k])
+        .collect();
+    if opts.split_band.is_some() && (main_bins.is_empty() || band_bins.is_empty()) {
+        return Err(BenchError::Config(format!(
+            "--split-band: the band must hold some of the grid's lines and leave some out ({}–{} Hz)",
+            freqs[0],
+            freqs[freqs.len() - 1]
+        )));
+    }
     let mut plan: Vec<(String, Vec<&'static str>, usize, Multisine)> = Vec::new();
     for j in 0..inputs.len() {
         plan.push((
             "P2".into(),
             inputs.clone(),
             j,
-            design(opts.amplitude, j as u64, true, &bins)?,
+            design(opts.amplitude, j as u64, true, &main_bins)?,
         ));
+    }
+    if let Some((_, _, peak)) = opts.split_band {
+        for j in 0..inputs.len() {
+            plan.push((
+                "P2band".into(),
+                inputs.clone(),
+                j,
+                design(peak, 50 + j as u64, false, &band_bins)?,
+            ));
+        }
     }
     if let Some(sh) = shaker {
         plan.push((
@@ -606,12 +643,16 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
         f.metadata.insert("bus".into(), bus_desc.clone());
         f.metadata.insert(
             "excitation".into(),
-            match opts.band_gain {
-                Some((lo, hi, g)) => format!(
+            match (opts.split_band, opts.band_gain) {
+                (Some((lo, hi, peak)), _) => format!(
+                    "{:?} multisine, peak {}; lines {lo}–{hi} Hz in experiments of their own, peak {peak}",
+                    opts.phases, opts.amplitude
+                ),
+                (None, Some((lo, hi, g))) => format!(
                     "{:?} multisine, peak {}, lines {lo}–{hi} Hz at gain {g}",
                     opts.phases, opts.amplitude
                 ),
-                None => format!("{:?} multisine, peak {}", opts.phases, opts.amplitude),
+                (None, None) => format!("{:?} multisine, peak {}", opts.phases, opts.amplitude),
             },
         );
         f.metadata.insert(
@@ -621,7 +662,27 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
         f
     };
     let p2_exps = data.remove("P2").unwrap_or_default();
-    let p2 = calibration::estimate(&p2_exps, &cfg).map_err(calib_err)?;
+    let p2 = if let Some(band_exps) = data.remove("P2band") {
+        let main = calibration::estimate(
+            &p2_exps,
+            &EstimatorConfig {
+                bins: main_bins.clone(),
+                ..cfg.clone()
+            },
+        )
+        .map_err(calib_err)?;
+        let band = calibration::estimate(
+            &band_exps,
+            &EstimatorConfig {
+                bins: band_bins.clone(),
+                ..cfg.clone()
+            },
+        )
+        .map_err(calib_err)?;
+        calibration::frf::merge_grids(&main, &band).map_err(calib_err)?
+    } else {
+        calibration::estimate(&p2_exps, &cfg).map_err(calib_err)?
+    };
     let p2 = label(p2, "P2", in_ch.clone());
     let p1 = match (data.remove("P1"), shaker) {
         (Some(x), Some(sh)) => {

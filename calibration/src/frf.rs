@@ -407,6 +407,47 @@ pub fn max_rel_err_pct(
     Ok(worst)
 }
 
+/// Two estimates of the same channels on disjoint grids (the main lines and
+/// a band identified on its own) as one FRF on the union, sorted by
+/// frequency; metadata from `a`.
+pub fn merge_grids(a: &Frf, b: &Frf) -> Result<Frf, CalibrationError> {
+    if a.n_outputs() != b.n_outputs() || a.n_inputs() != b.n_inputs() {
+        return Err(CalibrationError::Data(format!(
+            "cannot merge {}×{} with {}×{}",
+            a.n_outputs(),
+            a.n_inputs(),
+            b.n_outputs(),
+            b.n_inputs()
+        )));
+    }
+    let per = a.n_outputs() * a.n_inputs();
+    let mut rows: Vec<(f64, &Frf, usize)> = (0..a.frequencies_hz.len())
+        .map(|k| (a.frequencies_hz[k], a, k))
+        .chain((0..b.frequencies_hz.len()).map(|k| (b.frequencies_hz[k], b, k)))
+        .collect();
+    rows.sort_by(|x, y| x.0.total_cmp(&y.0));
+    if rows.windows(2).any(|w| w[0].0 == w[1].0) {
+        return Err(CalibrationError::Data(
+            "cannot merge grids that share a frequency".into(),
+        ));
+    }
+    let mut out = Frf {
+        frequencies_hz: Vec::with_capacity(rows.len()),
+        response: Vec::with_capacity(rows.len() * per),
+        coherence: Vec::with_capacity(rows.len() * per),
+        noise_std: Vec::with_capacity(rows.len() * per),
+        ..a.clone()
+    };
+    for (hz, src, k) in rows {
+        out.frequencies_hz.push(hz);
+        let r = k * per..(k + 1) * per;
+        out.response.extend_from_slice(&src.response[r.clone()]);
+        out.coherence.extend_from_slice(&src.coherence[r.clone()]);
+        out.noise_std.extend_from_slice(&src.noise_std[r]);
+    }
+    Ok(out)
+}
+
 /// Refuse two FRFs that are not on the same grid with the same dimensions.
 pub fn check_same_grid(a: &Frf, b: &Frf) -> Result<(), CalibrationError> {
     if a.n_outputs() != b.n_outputs() || a.n_inputs() != b.n_inputs() {
