@@ -7,17 +7,21 @@
 # 2. smoke checks: 1000 paced frames on a plain vcan in the root namespace,
 #    and 500 across the vxcan pair, counted at candump;
 # 3. namespaces `ctrl` and `emu` joined by vxcan0 (ctrl) <-> vxcan1 (emu);
-#    runs `bench run fin-servo` emulator side in emu and controller side in
-#    ctrl, with candump -L on vxcan0 capturing everything the controller saw.
+#    runs each scenario of SCENARIOS, emulator side in emu and controller
+#    side in ctrl, with candump -L on vxcan0 capturing everything the
+#    controller saw;
+# 4. with IDENTIFY set, `bench identify $IDENTIFY $IDENTIFY_ARGS` over a vcan.
 #
-# Results in $SHARE/out: emu/ ctrl/ (the bench's run.mcap, summary.json,
-# junit.xml), candump.log, emu.exit, ctrl.exit, smoke.txt, steps.txt.
+# Results in $SHARE/out: per scenario out/<name>/{emu,ctrl}/ (the bench's
+# run.mcap, summary.json, junit.xml), candump.log, emu.exit, ctrl.exit;
+# out/identify/ and identify.exit; smoke.txt, steps.txt.
 # Exit code 0 only if the smoke checks pass and both bench sides exit 0 or 1
 # (1 = a metric bound failed: check_vcan_run.py judges which).
 #
 # Settings (environment, or $SHARE/guest.env which is sourced):
 #   D=5               controller run time in seconds (emulators run D+3)
-#   SCENARIO=fin-servo
+#   SCENARIOS="fin-servo"   scenarios to run (default: $SCENARIO, fin-servo)
+#   IDENTIFY=mivida IDENTIFY_ARGS="--periods 8 ..."   identification run (optional)
 #   VCAN=vcan0        name of the smoke-test vcan in the root namespace
 #   NS_CTRL=ctrl NS_EMU=emu
 #   HILBENCH_STANDIN=1  no bench: run a cangen/candump stand-in across vxcan
@@ -155,58 +159,84 @@ fi
 
 # ------------------------------------------------------------------ the bench
 [ -x "$BENCH" ] || fail "no bench binary at $BENCH (run.sh copies the static build there)"
-mkdir -p "$OUT/emu" "$OUT/ctrl"
-step "starting emulators in $NS_EMU (duration $((D + 3)) s)"
 # The bench asks for SCHED_FIFO 80 on the controller side only; at normal
 # priority the emulators were starved under TCG (2947 FIN_FB for 5000 SYNCs,
 # 24 watchdog trips) and the loop no longer resembled the simulated one. So
 # they run SCHED_FIFO 75 (below the controller, above candump's 70).
 RT=""; RT_EMU=""
 command -v chrt >/dev/null 2>&1 && chrt -f 70 true 2>/dev/null && { RT="chrt -f 70"; RT_EMU="chrt -f 75"; }
-(
-    timeout $((D + 60)) $RT_EMU "$IP" netns exec "$NS_EMU" "$BENCH" run "$SCENARIO" --bus vxcan1 --side emulators \
-        --duration $((D + 3)) --out "$OUT/emu" > "$OUT/emu.stdout" 2>&1
-    echo $? > "$OUT/emu.exit"
-) &
-EMU_PID=$!
-sleep 1
-# candump first, so the capture holds every frame of the controller's run
-# The controller runs SCHED_FIFO 80 with mlockall: at normal priority candump
-# is starved and its socket queue overflows (measured: 3713 of 19765 frames
-# captured under TCG). So: SCHED_FIFO 70 where chrt exists, and a 32 MB
-# receive buffer (candump sets it with SO_RCVBUFFORCE as root).
-# It writes to tmpfs, copied to the share afterwards: 9p writes from a starved
-# guest stalled candump (a capture that stopped 1.4 s into a 5 s run).
-CAPTURE="$(mktemp /tmp/candump.XXXXXX)"
-$RT "$IP" netns exec "$NS_CTRL" candump -r 33554432 -L vxcan0 > "$CAPTURE" &
-CANDUMP_PID=$!
-sleep 0.3
-step "starting controller in $NS_CTRL (duration $D s)"
-timeout $((D + 60)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$SCENARIO" --bus vxcan0 --side controller \
-    --duration "$D" --out "$OUT/ctrl" > "$OUT/ctrl.stdout" 2>&1
-echo $? > "$OUT/ctrl.exit"
-step "controller exited $(cat "$OUT/ctrl.exit")"
-wait "$EMU_PID"
-step "emulators exited $(cat "$OUT/emu.exit" 2>/dev/null || echo '?')"
-sleep 0.3
-stop_int "$CANDUMP_PID"; CANDUMP_PID=""
-cp "$CAPTURE" "$OUT/candump.log" && rm -f "$CAPTURE"
-sync
-step "candump stopped: $(wc -l < "$OUT/candump.log") frames captured"
-for s in ctrl emu; do
-    echo "----- bench $s output (last 15 lines) -----"
-    tail -n 15 "$OUT/$s.stdout"
+
+# run_split SCENARIO DIR: emulators in $NS_EMU and the controller in $NS_CTRL,
+# two processes over the vxcan pair, candump on the controller's side.
+run_split() {
+    sc="$1"; dir="$2"
+    mkdir -p "$dir/emu" "$dir/ctrl"
+    step "$sc: starting emulators in $NS_EMU (duration $((D + 3)) s)"
+    (
+        timeout $((D + 60)) $RT_EMU "$IP" netns exec "$NS_EMU" "$BENCH" run "$sc" --bus vxcan1 --side emulators \
+            --duration $((D + 3)) --out "$dir/emu" > "$dir/emu.stdout" 2>&1
+        echo $? > "$dir/emu.exit"
+    ) &
+    EMU_PID=$!
+    sleep 1
+    # candump first, so the capture holds every frame of the controller's run.
+    # The controller runs SCHED_FIFO 80 with mlockall: at normal priority candump
+    # is starved and its socket queue overflows (measured: 3713 of 19765 frames
+    # captured under TCG). So: SCHED_FIFO 70 where chrt exists, and a 32 MB
+    # receive buffer (candump sets it with SO_RCVBUFFORCE as root).
+    # It writes to tmpfs, copied to the share afterwards: 9p writes from a starved
+    # guest stalled candump (a capture that stopped 1.4 s into a 5 s run).
+    CAPTURE="$(mktemp /tmp/candump.XXXXXX)"
+    $RT "$IP" netns exec "$NS_CTRL" candump -r 33554432 -L vxcan0 > "$CAPTURE" &
+    CANDUMP_PID=$!
+    sleep 0.3
+    step "$sc: starting controller in $NS_CTRL (duration $D s)"
+    timeout $((D + 60)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$sc" --bus vxcan0 --side controller \
+        --duration "$D" --out "$dir/ctrl" > "$dir/ctrl.stdout" 2>&1
+    echo $? > "$dir/ctrl.exit"
+    step "$sc: controller exited $(cat "$dir/ctrl.exit")"
+    wait "$EMU_PID"
+    step "$sc: emulators exited $(cat "$dir/emu.exit" 2>/dev/null || echo '?')"
+    sleep 0.3
+    stop_int "$CANDUMP_PID"; CANDUMP_PID=""
+    cp "$CAPTURE" "$dir/candump.log" && rm -f "$CAPTURE"
+    sync
+    step "$sc: candump stopped: $(wc -l < "$dir/candump.log") frames captured"
+    for s in ctrl emu; do
+        echo "----- $sc: bench $s output (last 15 lines) -----"
+        tail -n 15 "$dir/$s.stdout"
+    done
+    # bench exit status: 0 all metric bounds held, 1 a bound failed, 2 error.
+    # An error fails here; a failed bound is left to check_vcan_run.py, which
+    # tells a timing bound (TCG timers: reported, not gated) from a control one.
+    for s in ctrl emu; do
+        rc="$(cat "$dir/$s.exit" 2>/dev/null)"
+        case "$rc" in
+            0) ;;
+            1) echo "guest-test: $sc: $s side reports a failed metric bound (exit 1); the host checker decides" ;;
+            *) fail "$sc: $s side exited ${rc:-?}" ;;
+        esac
+    done
+}
+
+# SCENARIOS (guest.env) lists the scenarios to run, each into out/<name>/.
+for sc in ${SCENARIOS:-$SCENARIO}; do
+    run_split "$sc" "$OUT/$sc"
 done
-# bench exit status: 0 all metric bounds held, 1 a bound failed, 2 error.
-# An error fails here; a failed bound is left to check_vcan_run.py, which
-# tells a timing bound (TCG timers: reported, not gated) from a control one.
-for s in ctrl emu; do
-    rc="$(cat "$OUT/$s.exit" 2>/dev/null)"
-    case "$rc" in
-        0) ;;
-        1) echo "guest-test: $s side reports a failed metric bound (exit 1); the host checker decides" ;;
-        *) fail "$s side exited ${rc:-?}" ;;
-    esac
-done
+
+# IDENTIFY (guest.env): `bench identify` over kernel vcan, one process with
+# both sides on one vcan interface (each side's socket sees the other's frames).
+if [ -n "${IDENTIFY:-}" ]; then
+    "$IP" link add dev "$VCAN" type vcan || fail "ip link add $VCAN type vcan"
+    "$IP" link set "$VCAN" up || fail "ip link set $VCAN up"
+    step "identify: $IDENTIFY_ARGS on $VCAN"
+    # shellcheck disable=SC2086
+    timeout 600 $RT "$BENCH" identify "$IDENTIFY" --bus "$VCAN" --quiet $IDENTIFY_ARGS \
+        --out "$OUT/identify" > "$OUT/identify.stdout" 2>&1
+    echo $? > "$OUT/identify.exit"
+    step "identify exited $(cat "$OUT/identify.exit")"
+    tail -n 12 "$OUT/identify.stdout"
+    "$IP" link del "$VCAN"
+fi
 step "done"
 exit 0

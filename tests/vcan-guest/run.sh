@@ -84,19 +84,36 @@ cp "$BIN" "$SHARE/bench"
 TIMES+=("static bench build: $(since "$t") s")
 
 # ------------------------------------------------------------------ reference
+# Scenarios flown in the guest (each also on the simulated bus in virtual
+# time as its reference) and the identification run.
+SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo}"
+IDENTIFY_ARGS="--sim-time --amplitude 3 --band-gain 10:40:0.1 --periods 8 --transient 2"
 t=$(now)
-log "reference: bench run fin-servo --bus sim --sim-time --duration $D"
-set +e
-"$SHARE/bench" run fin-servo --bus sim --sim-time --duration "$D" --out "$REF" --quiet > "$WORK/ref.stdout" 2>&1
-rrc=$?
-set -e
-[ "$rrc" -le 1 ] || { log "reference run failed ($rrc):"; cat "$WORK/ref.stdout" >&2; exit 1; }
-[ "$rrc" -eq 0 ] || log "note: the reference run reports a failed metric bound (exit 1)"
-TIMES+=("sim reference: $(since "$t") s")
+for sc in $SCENARIOS; do
+    log "reference: bench run $sc --bus sim --sim-time --duration $D"
+    set +e
+    "$SHARE/bench" run "$sc" --bus sim --sim-time --duration "$D" --out "$REF/$sc" --quiet > "$WORK/ref-$sc.stdout" 2>&1
+    rrc=$?
+    set -e
+    [ "$rrc" -le 1 ] || { log "reference run of $sc failed ($rrc):"; cat "$WORK/ref-$sc.stdout" >&2; exit 1; }
+    [ "$rrc" -eq 0 ] || log "note: the reference run of $sc reports a failed metric bound (exit 1)"
+done
+if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
+    log "reference: bench identify mivida $IDENTIFY_ARGS"
+    set +e
+    # shellcheck disable=SC2086
+    "$SHARE/bench" identify mivida --quiet $IDENTIFY_ARGS --out "$REF/identify" > "$WORK/ref-identify.stdout" 2>&1
+    set -e
+fi
+TIMES+=("sim references: $(since "$t") s")
 
 # ------------------------------------------------------------------ the test
 cp "$HERE/guest-test.sh" "$SHARE/guest-test.sh"
-printf 'D=%s\n' "$D" > "$SHARE/guest.env"
+printf 'D=%s\nSCENARIOS="%s"\n' "$D" "$SCENARIOS" > "$SHARE/guest.env"
+if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
+    # In the guest: wall-clock time on the kernel's vcan (no --sim-time).
+    printf 'IDENTIFY=mivida\nIDENTIFY_ARGS="%s"\n' "${IDENTIFY_ARGS/--sim-time /}" >> "$SHARE/guest.env"
+fi
 if [ "$MODE" = auto ]; then
     if python3 -c 'import socket; socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)' 2>/dev/null; then
         MODE=host
@@ -123,10 +140,15 @@ TIMES+=("guest test ($MODE): $(since "$t") s")
 
 # ------------------------------------------------------------------ check
 t=$(now)
-set +e
-python3 "$HERE/check_vcan_run.py" "$SHARE/out" --ref "$REF"
-crc=$?
-set -e
+crc=0
+for sc in $SCENARIOS; do
+    log "check: $sc"
+    python3 "$HERE/check_vcan_run.py" "$SHARE/out/$sc" --ref "$REF/$sc" || crc=1
+done
+if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
+    log "check: identify"
+    python3 "$HERE/check_vcan_identify.py" "$SHARE/out" --ref "$REF/identify" || crc=1
+fi
 TIMES+=("check: $(since "$t") s")
 TIMES+=("total: $(since "$T0") s")
 log "timings:"
