@@ -338,19 +338,20 @@ fn truncated_mismatched_and_non_finite_frf_files_refused() {
 }
 
 /// MIVIDA over the simulated bus (virtual time) against the emulator's exact
-/// P2 and P1. Experiment: 3 force channels and the shaker × (5 transient + 40
-/// averaged) periods of 1 s = 180 s of bus time (≈ 8 s wall in release). Multisine peak 3 N per force
-/// channel, the lines in 10–40 Hz (the PMAs' ≈ 25 Hz resonance, where their
-/// velocity-squared damping and cubic stiffness are excited: at 1 N flat the
-/// diagonal there is off by 3–5 % with a noise std of 0.05 %) at 0.1× the others'
-/// amplitude, so the PMAs stay in their small-signal range.
-/// Checked: outside 10–40 Hz every entry with γ² ≥ 0.99 whose estimated
-/// relative noise std is ≤ 1/3 % (the SNR a 1 % claim needs: an entry at
-/// exactly γ² = 0.99 from 40 periods has 1.6 %) is within 1 % (measured 0.34 %
-/// over 1385 entries), and every entry with γ² ≥ 0.99 there is within
-/// 1 % + 3 σ. docs/identification.md has the figures.
+/// P2 and P1. Experiment: each force channel twice — the lines outside
+/// 10–40 Hz at 2.5 N peak, and the 10–40 Hz lines (the PMAs' ≈ 25 Hz
+/// resonance, where their velocity-squared damping and cubic stiffness bite)
+/// on their own at 0.03 N peak, so that neither the large lines'
+/// intermodulation nor the resonance's own non-linearity reaches them — plus
+/// the shaker; (5 transient + 40 averaged) periods of 1 s each: 315 s of bus
+/// time (≈ 13 s wall in release).
+/// Checked over the whole grid: every entry with γ² ≥ 0.99 within 1 % + 3 σ
+/// of the truth, and every such entry whose estimated relative noise std is
+/// ≤ 1/3 % (the SNR a 1 % claim needs: an entry at exactly γ² = 0.99 from 40
+/// periods has 1.6 %) within 1 % (measured 0.92 % over 1438 entries, 53 of
+/// them inside 10–40 Hz). docs/identification.md has the figures.
 #[test]
-fn mivida_identified_within_1pct_where_coherent_outside_the_pma_band() {
+fn mivida_identified_within_1pct_where_coherent() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().to_string_lossy().to_string();
     let o = common::bench(&[
@@ -359,19 +360,18 @@ fn mivida_identified_within_1pct_where_coherent_outside_the_pma_band() {
         "--sim-time",
         "--quiet",
         "--amplitude",
-        "3",
-        "--band-gain",
-        "10:40:0.1",
+        "2.5",
+        "--split-band",
+        "10:40:0.03",
         "--periods",
         "40",
         "--out",
         &out,
     ]);
-    // `frf_max_rel_err_pct` (every entry with γ² ≥ 0.99, the literal
-    // rule) still fails: inside 10–40 Hz on the small cross-couplings (z ← x at
-    // 25–27 Hz: the z PMAs' torque-cancelling currents are a few 0.1 mA LSBs)
-    // and on entries right at γ² = 0.99 (2.3 % noise std). Exit 1 is that
-    // metric alone; the coherence check passed and the FRF was written.
+    // `frf_max_rel_err_pct` and `p1_max_rel_err_pct` (every entry with
+    // γ² ≥ 0.99, the literal rule) can fail at 40 periods on entries
+    // right at γ² = 0.99 (1.6 % noise std): noise, checked above as 1 % + 3 σ.
+    // Exit 1 is those metrics alone; the coherence check passed and the FRF was written.
     let s = common::summary(dir.path());
     for (name, m) in s["metrics"].as_object().expect("metrics") {
         assert!(
@@ -391,10 +391,8 @@ fn mivida_identified_within_1pct_where_coherent_outside_the_pma_band() {
     assert_eq!((est.n_outputs(), est.n_inputs()), (3, 3));
     assert_eq!(est.frequencies_hz, truth.frequencies_hz);
     let (mut n_snr, mut worst_snr, mut n_coh) = (0usize, 0.0f64, 0usize);
+    let mut n_band = 0usize;
     for (f, &hz) in est.frequencies_hz.iter().enumerate() {
-        if (10.0..=40.0).contains(&hz) {
-            continue;
-        }
         for i in 0..3 {
             for j in 0..3 {
                 let k = est.index(f, i, j);
@@ -414,15 +412,22 @@ fn mivida_identified_within_1pct_where_coherent_outside_the_pma_band() {
                 if rel_std <= 0.01 / 3.0 {
                     n_snr += 1;
                     worst_snr = worst_snr.max(rel);
+                    if (10.0..=40.0).contains(&hz) {
+                        n_band += 1;
+                    }
                 }
             }
         }
     }
     eprintln!(
-        "mivida P2: {n_snr} coherent high-SNR entries outside 10–40 Hz, worst {:.3} %; {n_coh} with γ² ≥ 0.99",
+        "mivida P2: {n_snr} coherent high-SNR entries ({n_band} in 10–40 Hz), worst {:.3} %; {n_coh} with γ² ≥ 0.99",
         100.0 * worst_snr
     );
-    assert!(n_snr >= 1200, "only {n_snr} high-SNR coherent entries");
+    assert!(n_snr >= 1300, "only {n_snr} high-SNR coherent entries");
+    assert!(
+        n_band >= 40,
+        "only {n_band} high-SNR coherent entries in 10–40 Hz"
+    );
     assert!(worst_snr <= 0.01, "worst {:.3} %", 100.0 * worst_snr);
     // P1 (shaker multisine, 30 N, lines to 100 Hz): the shaker's own axis
     // where coherent is within 1 % + 3 σ of the model's P1 through the same
@@ -461,4 +466,36 @@ fn mivida_identified_within_1pct_where_coherent_outside_the_pma_band() {
             );
         }
     }
+}
+
+/// The literal rule — every entry with γ² ≥ 0.99 within 1 % of the
+/// emulator's exact FRF, P2 and P1 — needs the experiment length that brings
+/// the noise of the entries right at γ² = 0.99 under 1 %: 320 periods
+/// (7 experiments × 325 s = 2275 s of bus time, ≈ 90 s wall in virtual
+/// time). Measured 0.88 % (P2) and 0.78 % (P1).
+#[test]
+fn mivida_literal_rule_holds_at_320_periods() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().to_string_lossy().to_string();
+    let o = common::bench(&[
+        "identify",
+        "mivida",
+        "--sim-time",
+        "--quiet",
+        "--amplitude",
+        "2.5",
+        "--split-band",
+        "10:40:0.03",
+        "--periods",
+        "320",
+        "--out",
+        &out,
+    ]);
+    let s = common::summary(dir.path());
+    for name in ["frf_max_rel_err_pct", "p1_max_rel_err_pct"] {
+        let m = &s["metrics"][name];
+        assert!(m["pass"] == true, "{name}: {m}\n{}", common::text(&o));
+        assert!(m["value"].as_f64().is_some_and(|v| v <= 1.0), "{name}: {m}");
+    }
+    assert_eq!(o.status.code(), Some(0), "{}", common::text(&o));
 }
