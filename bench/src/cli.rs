@@ -128,6 +128,11 @@ enum Command {
         /// Write the emulator's exact FRF (same format) instead of running experiments.
         #[arg(long)]
         true_frf: bool,
+        /// Also calibrate the accelerometer (bias from a rest run, gain from
+        /// the P2 experiments): DIR/accel-cal.json, for the device's
+        /// `calibration = "…"` in the scenario.
+        #[arg(long)]
+        calibrate_accel: bool,
         /// Virtual time on the simulated bus: deterministic, as fast as the CPU allows.
         #[arg(long)]
         sim_time: bool,
@@ -299,6 +304,7 @@ fn real_main() -> Result<i32> {
             inputs,
             outputs,
             true_frf,
+            calibrate_accel,
             sim_time,
             quiet,
         } => {
@@ -353,6 +359,7 @@ fn real_main() -> Result<i32> {
             opts.inputs = inputs;
             opts.outputs = outputs;
             opts.true_frf = true_frf;
+            opts.calibrate_accel = calibrate_accel;
             opts.sim_time = sim_time;
             opts.progress = !quiet;
             let report = rt.block_on(crate::identify::identify(opts))?;

@@ -27,13 +27,35 @@ pub fn parse_table<T: DeserializeOwned>(
 
 /// Host-side drivers for every device of the scenario (emulated or external: the
 /// controller side cannot tell the difference).
-pub fn drivers(sc: &LoadedScenario) -> Vec<Box<dyn DeviceDriver>> {
+pub fn drivers(sc: &LoadedScenario) -> Result<Vec<Box<dyn DeviceDriver>>, BenchError> {
     let mut v: Vec<Box<dyn DeviceDriver>> = Vec::new();
     for d in &sc.scenario.devices {
+        if d.calibration.is_some() && d.kind != "mivida_accel" {
+            return Err(BenchError::Scenario(format!(
+                "{}: device '{}': `calibration` is for accelerometers (mivida_accel), not {}",
+                sc.origin, d.name, d.kind
+            )));
+        }
         match d.kind.as_str() {
             "fin_servo" => v.push(Box::new(FinServoDriver::new(&d.name))),
             "accelerometer" => v.push(Box::new(AccelerometerDriver::new(&d.name))),
-            "mivida_accel" => v.push(Box::new(MividaAccelDriver::new(&d.name))),
+            "mivida_accel" => {
+                let drv = MividaAccelDriver::new(&d.name);
+                let drv = match accel_calibration(sc, &d.name)? {
+                    None => drv,
+                    Some(c) => {
+                        let arr = |v: &[f64]| [v[0], v[1], v[2]];
+                        drv.with_calibration(arr(&c.bias_mps2), arr(&c.gain))
+                            .ok_or_else(|| {
+                                BenchError::Scenario(format!(
+                                    "{}: device '{}': calibration: bias or gain out of range",
+                                    sc.origin, d.name
+                                ))
+                            })?
+                    }
+                };
+                v.push(Box::new(drv));
+            }
             "mivida_shaker" => v.push(Box::new(MividaShakerDriver::new(&d.name))),
             // A bad geometry is reported by `controller` and `emulator` (mivida_pma_config).
             "mivida_pmas" => {
@@ -46,7 +68,33 @@ pub fn drivers(sc: &LoadedScenario) -> Vec<Box<dyn DeviceDriver>> {
             _ => {} // rejected when the scenario was parsed
         }
     }
-    v
+    Ok(v)
+}
+
+/// The calibration file of device `name`, loaded and checked (three axes, a
+/// finite bias, a positive gain); errors name the scenario and the file.
+pub fn accel_calibration(
+    sc: &LoadedScenario,
+    name: &str,
+) -> Result<Option<calibration::accel::AccelCalibration>, BenchError> {
+    let Some(d) = sc.scenario.devices.iter().find(|d| d.name == name) else {
+        return Ok(None);
+    };
+    let Some(path) = &d.calibration else {
+        return Ok(None);
+    };
+    let c =
+        calibration::accel::AccelCalibration::load(std::path::Path::new(path)).map_err(|e| {
+            BenchError::Scenario(format!("{}: device '{name}': calibration: {e}", sc.origin))
+        })?;
+    if c.axes.len() != 3 || c.bias_mps2.len() != 3 || c.gain.len() != 3 {
+        return Err(BenchError::Scenario(format!(
+            "{}: device '{name}': calibration {path}: {} axes, the MIVIDA accelerometer has 3",
+            sc.origin,
+            c.axes.len()
+        )));
+    }
+    Ok(Some(c))
 }
 
 /// The DBC nodes taking part (for the planned bus load).
@@ -118,7 +166,7 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             }
             // Every command slot of the scenario's drivers, except the
             // runner-managed `*_enable` activations.
-            let names: Vec<&'static str> = drivers(sc)
+            let names: Vec<&'static str> = drivers(sc)?
                 .iter()
                 .flat_map(|d| d.command_names().iter().copied())
                 .filter(|n| !n.ends_with("_enable"))

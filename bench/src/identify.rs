@@ -78,6 +78,11 @@ pub struct IdentifyOptions {
     pub shaker: Option<String>,
     /// Write the emulator's exact FRF instead of running experiments.
     pub true_frf: bool,
+    /// Also calibrate the accelerometer (bias from a rest run, gain from the
+    /// P2 experiments against the model's nominal sensor) into DIR/accel-cal.json.
+    pub calibrate_accel: bool,
+    /// Length of the calibration's rest run, s.
+    pub rest_s: f64,
     /// When an estimate is good enough to write.
     pub policy: CoherencePolicy,
     /// Bound of `frf_max_rel_err_pct`, %.
@@ -109,6 +114,8 @@ impl IdentifyOptions {
             outputs: None,
             shaker: None,
             true_frf: false,
+            calibrate_accel: false,
+            rest_s: 5.0,
             policy: CoherencePolicy::default(),
             max_rel_err_pct: 1.0,
             compare_min_coherence: 0.99,
@@ -234,6 +241,19 @@ pub fn true_frfs(
         .iter()
         .map(|s| Channel::new(s, unit_of(s)))
         .collect();
+    // A calibrated driver divides axis k by its gain: so does the truth.
+    let row_gain: Vec<f64> = match sc
+        .scenario
+        .devices
+        .iter()
+        .find(|d| d.kind == "mivida_accel")
+    {
+        Some(d) => match crate::graph::accel_calibration(sc, &d.name)? {
+            Some(c) => rows.iter().map(|&i| c.gain[i]).collect(),
+            None => vec![1.0; rows.len()],
+        },
+        None => vec![1.0; rows.len()],
+    };
     let mut r2 = Vec::with_capacity(freqs_hz.len() * rows.len() * cols.len());
     let mut r1 = Vec::with_capacity(freqs_hz.len() * rows.len());
     // With the shaker's amplifier on the bus, P1 is identified through its
@@ -242,11 +262,11 @@ pub fn true_frfs(
     let commanded = sc.has_device("mivida_shaker");
     let p1_src = if commanded { &t.p1_commanded } else { &t.p1 };
     for (p2, p1) in t.p2.iter().zip(p1_src) {
-        for &i in &rows {
+        for (r, &i) in rows.iter().enumerate() {
             for &j in &cols {
-                r2.push(p2[(i, j)]);
+                r2.push(p2[(i, j)] / row_gain[r]);
             }
-            r1.push(p1[(i, 0)]);
+            r1.push(p1[(i, 0)] / row_gain[r]);
         }
     }
     let mut p2 = Frf::exact(
@@ -283,6 +303,170 @@ pub fn true_frfs(
     p1.metadata
         .insert("scenario".into(), sc.scenario.name.clone());
     Ok(Some((p2, Some(p1))))
+}
+
+/// The accelerometer's calibration (`calibration::accel`): the bias from a
+/// rest run (every command zero, the shaker off), the gain per axis as the
+/// least-squares ratio of the estimated P2's row to the model's with a
+/// perfect scale (same bandwidth) over the entries with γ² ≥ 0.99. When the
+/// driver already applies a calibration, the new one is composed with it.
+/// Writes DIR/accel-cal.json.
+#[allow(clippy::too_many_arguments)]
+async fn calibrate_accel(
+    sc: &LoadedScenario,
+    opts: &IdentifyOptions,
+    quiet_scenario: &str,
+    p2: &Frf,
+    freqs: &[f64],
+    inputs: &[&'static str],
+    outputs: &[&'static str],
+    files: &mut BTreeMap<String, String>,
+) -> Result<(), BenchError> {
+    use calibration::accel::{bias_from_rest, gain_from_spectra, AccelCalibration, FORMAT};
+    let origin = &sc.origin;
+    let dev = sc
+        .scenario
+        .devices
+        .iter()
+        .find(|d| d.kind == "mivida_accel")
+        .ok_or_else(|| {
+            BenchError::Config(format!(
+                "{origin}: --calibrate-accel: the scenario has no mivida_accel device"
+            ))
+        })?;
+    const AXES: [&str; 3] = ["accel_x_mps2", "accel_y_mps2", "accel_z_mps2"];
+    let rows: Vec<usize> = AXES
+        .iter()
+        .map(|a| {
+            outputs.iter().position(|o| o == a).ok_or_else(|| {
+                BenchError::Config(format!(
+                    "{origin}: --calibrate-accel needs the outputs {} (have {})",
+                    AXES.join(", "),
+                    outputs.join(", ")
+                ))
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    // 1. Rest.
+    let dir = opts.out.join("experiments").join("accel-rest");
+    if opts.progress {
+        eprintln!(
+            "identify: accelerometer calibration: rest run, {} s",
+            opts.rest_s
+        );
+    }
+    let (_, samples, state_names) = crate::run::run_with_samples(
+        RunOptions {
+            scenario: quiet_scenario.to_string(),
+            bus: opts.bus.clone(),
+            duration_s: Some(opts.rest_s),
+            out: dir,
+            sim_time: opts.sim_time,
+            side: Side::Both,
+            progress: opts.progress,
+        },
+        None,
+    )
+    .await?;
+    let rest: Vec<Vec<f64>> = AXES
+        .iter()
+        .map(|a| {
+            let i = state_names.iter().position(|s| s == a).ok_or_else(|| {
+                BenchError::Config(format!("rest run: no state slot '{a}' in the record"))
+            })?;
+            Ok(samples.iter().map(|s| s.state[i]).collect())
+        })
+        .collect::<Result<_, BenchError>>()?;
+    let (bias, bias_std) = bias_from_rest(&rest).map_err(calib_err)?;
+    // 2. Gain: the model with a perfect scale (and this run's calibration undone).
+    let mut doc: toml::Table =
+        toml::from_str(&sc.text).map_err(|e| BenchError::Scenario(format!("{origin}: {e}")))?;
+    if let Some(a) = doc
+        .get_mut("emulator")
+        .and_then(|e| e.get_mut("accel"))
+        .and_then(|a| a.as_table_mut())
+    {
+        a.insert(
+            "scale_error".into(),
+            toml::Value::Array(vec![toml::Value::Float(0.0); 3]),
+        );
+    }
+    if let Some(devs) = doc.get_mut("devices").and_then(|d| d.as_array_mut()) {
+        for d in devs.iter_mut().filter_map(|d| d.as_table_mut()) {
+            d.remove("calibration");
+        }
+    }
+    let text = toml::to_string(&doc).map_err(|e| BenchError::Scenario(format!("{origin}: {e}")))?;
+    let nominal = crate::scenario::parse(&text, &format!("{origin} (nominal sensor)"))
+        .map_err(|e| BenchError::Scenario(e.to_string()))?;
+    let (p_nom, _) = true_frfs(&nominal, freqs, inputs, outputs)?.ok_or_else(|| {
+        BenchError::Config(format!(
+            "{origin}: --calibrate-accel needs the emulator's exact model (mivida, next_sync)"
+        ))
+    })?;
+    let mut measured = vec![Vec::new(); 3];
+    let mut reference = vec![Vec::new(); 3];
+    for f in 0..p2.frequencies_hz.len() {
+        for (axis, &i) in rows.iter().enumerate() {
+            for j in 0..p2.n_inputs() {
+                let k = p2.index(f, i, j);
+                let r = p_nom.response[k];
+                // Equal weight per entry (each normalised by |reference|), so the
+                // resonance's few large entries do not dominate; only entries
+                // known to 1/3 % (noise std) with γ² ≥ 0.99.
+                if p2.coherence[k] >= 0.99 && p2.noise_std[k] <= r.norm() / 300.0 {
+                    measured[axis].push(p2.response[k] / r.norm());
+                    reference[axis].push(r / r.norm());
+                }
+            }
+        }
+    }
+    let g_res = gain_from_spectra(&measured, &reference).map_err(calib_err)?;
+    // 3. Compose with what the driver already applied: m = g0·(g·a + b) + b0.
+    let (b0, g0) = match crate::graph::accel_calibration(sc, &dev.name)? {
+        Some(c) => (c.bias_mps2, c.gain),
+        None => (vec![0.0; 3], vec![1.0; 3]),
+    };
+    let mut metadata = BTreeMap::new();
+    metadata.insert("scenario".into(), sc.scenario.name.clone());
+    metadata.insert("bus".into(), format!("{:?}", opts.bus));
+    metadata.insert(
+        "rest".into(),
+        format!(
+            "{} samples ({} s), every command zero, shaker off",
+            rest[0].len(),
+            opts.rest_s
+        ),
+    );
+    metadata.insert(
+        "gain_reference".into(),
+        "estimated P2 rows vs the emulator's linear model with zero scale error: least squares, each entry with γ² ≥ 0.99 and noise std ≤ 1/3 % weighted equally"
+            .into(),
+    );
+    let cal = AccelCalibration {
+        format: FORMAT.into(),
+        device: dev.name.clone(),
+        axes: AXES.iter().map(|s| s.to_string()).collect(),
+        bias_mps2: (0..3).map(|k| b0[k] + g0[k] * bias[k]).collect(),
+        bias_std_mps2: (0..3).map(|k| g0[k] * bias_std[k]).collect(),
+        gain: (0..3).map(|k| g0[k] * g_res[k]).collect(),
+        metadata,
+    };
+    let path = opts.out.join("accel-cal.json");
+    cal.write(&path).map_err(calib_err)?;
+    files.insert("accel-cal.json".into(), path.display().to_string());
+    eprintln!(
+        "identify: accelerometer calibration → {}: bias [{:.6}, {:.6}, {:.6}] m/s² (± {:.1e}), gain [{:.5}, {:.5}, {:.5}]",
+        path.display(),
+        cal.bias_mps2[0],
+        cal.bias_mps2[1],
+        cal.bias_mps2[2],
+        cal.bias_std_mps2.iter().cloned().fold(0.0, f64::max),
+        cal.gain[0],
+        cal.gain[1],
+        cal.gain[2]
+    );
+    Ok(())
 }
 
 /// The frequencies `keep` (indices) of `frf`.
@@ -355,7 +539,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
     let sc =
         crate::scenario::load(&opts.scenario).map_err(|e| BenchError::Scenario(e.to_string()))?;
     let fs = sc.scenario.cycle_hz;
-    let drivers = crate::graph::drivers(&sc);
+    let drivers = crate::graph::drivers(&sc)?;
     let commands: Vec<&'static str> = drivers
         .iter()
         .flat_map(|d| d.command_names().iter().copied())
@@ -711,6 +895,19 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
         }
     }
     let p1 = if p1_refused.is_some() { None } else { p1 };
+    if opts.calibrate_accel {
+        calibrate_accel(
+            &sc,
+            &opts,
+            &quiet_scenario,
+            &p2,
+            &freqs,
+            &inputs,
+            &outputs,
+            &mut files,
+        )
+        .await?;
+    }
     write_frf(&p2, &opts.out, "frf", &mut files)?;
     if let Some((p, _)) = &p1 {
         write_frf(p, &opts.out, "p1", &mut files)?;

@@ -340,7 +340,7 @@ async fn run_inner(
     // Graph.
     let run_ctrl = opts.side != Side::Emulators;
     let run_emu = opts.side != Side::Controller;
-    let drivers = graph::drivers(&sc);
+    let drivers = graph::drivers(&sc)?;
     let controller = match controller {
         Some(c) => c,
         None => graph::controller(&sc)?,

@@ -64,6 +64,11 @@ pub struct DeviceDecl {
     pub kind: String,
     /// Emulated by the bench, or external.
     pub source: DeviceSource,
+    /// A calibration file the device's driver applies (`hilbench.accel-cal/1`
+    /// for accelerometers, as `bench identify --calibrate-accel` writes it);
+    /// a relative path is taken from the working directory.
+    #[serde(default)]
+    pub calibration: Option<String>,
 }
 
 /// The bus the scenario runs on (the backend is chosen on the command line).

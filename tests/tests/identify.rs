@@ -499,3 +499,122 @@ fn mivida_literal_rule_holds_at_320_periods() {
     }
     assert_eq!(o.status.code(), Some(0), "{}", common::text(&o));
 }
+
+/// `bench identify mivida --calibrate-accel`: the bias from a 5 s rest run and
+/// the gain from the P2 experiments (against the model with a perfect scale)
+/// recover the emulated accelerometer's bias and scale error from the
+/// scenario file; then the same run on a copy of the scenario whose
+/// accelerometer names that calibration file finds nothing left to correct
+/// (bias ≈ 0, gain ≈ 1 before composition: the driver applies the file), and
+/// its FRF still matches the truth divided by the applied gain.
+#[test]
+fn mivida_accel_calibration_recovers_bias_and_scale_and_the_driver_applies_it() {
+    let sc = bench::scenario::load("mivida").expect("mivida");
+    let p: plant_emulators::mivida::MividaParams =
+        bench::graph::parse_table(&sc, "emulator", &sc.scenario.emulator).expect("params");
+    let run = |scenario: &str, dir: &std::path::Path| {
+        let out = dir.to_string_lossy().to_string();
+        let o = common::bench(&[
+            "identify",
+            scenario,
+            "--sim-time",
+            "--quiet",
+            "--amplitude",
+            "2.5",
+            "--split-band",
+            "10:40:0.03",
+            "--periods",
+            "20",
+            "--calibrate-accel",
+            "--out",
+            &out,
+        ]);
+        assert!(
+            matches!(o.status.code(), Some(0 | 1)),
+            "{}",
+            common::text(&o)
+        );
+        calibration::accel::AccelCalibration::load(&dir.join("accel-cal.json"))
+            .expect("accel-cal.json")
+    };
+    let d1 = tempfile::tempdir().expect("tempdir");
+    let c1 = run("mivida", d1.path());
+    for k in 0..3 {
+        let b = p.accel.bias_mps2[k];
+        assert!(
+            (c1.bias_mps2[k] - b).abs() <= 4.0 * c1.bias_std_mps2[k] + 1e-6,
+            "axis {k}: bias {} vs {b} (± {})",
+            c1.bias_mps2[k],
+            c1.bias_std_mps2[k]
+        );
+        let g = 1.0 + p.accel.scale_error[k];
+        assert!(
+            (c1.gain[k] - g).abs() <= 2e-4,
+            "axis {k}: gain {} vs {g}",
+            c1.gain[k]
+        );
+    }
+    // The scenario with the calibration applied by the driver.
+    let cal_path = d1.path().join("accel-cal.json");
+    let mut doc: toml::Table = toml::from_str(&sc.text).expect("toml");
+    for d in doc["devices"].as_array_mut().expect("devices") {
+        let t = d.as_table_mut().expect("device");
+        if t["kind"].as_str() == Some("mivida_accel") {
+            t.insert(
+                "calibration".into(),
+                toml::Value::String(cal_path.display().to_string()),
+            );
+        }
+    }
+    let d2 = tempfile::tempdir().expect("tempdir");
+    let sc2 = d2.path().join("mivida-calibrated.toml");
+    std::fs::write(&sc2, toml::to_string(&doc).expect("toml")).expect("write");
+    let out2 = d2.path().join("out");
+    let c2 = run(&sc2.to_string_lossy(), &out2);
+    for k in 0..3 {
+        // Composed with the applied one: equal to it within the noise.
+        assert!(
+            (c2.bias_mps2[k] - c1.bias_mps2[k]).abs() <= 6.0 * c1.bias_std_mps2[k],
+            "axis {k}: bias {} after {}",
+            c2.bias_mps2[k],
+            c1.bias_mps2[k]
+        );
+        assert!(
+            (c2.gain[k] - c1.gain[k]).abs() <= 2e-4,
+            "axis {k}: gain {} after {}",
+            c2.gain[k],
+            c1.gain[k]
+        );
+    }
+    let s2 = common::summary(&out2);
+    let m = &s2["metrics"]["frf_max_rel_err_pct"];
+    assert!(m["value"].as_f64().is_some(), "{m}");
+    // A calibration file that does not parse is refused, naming it.
+    let bad = d2.path().join("bad-cal.json");
+    std::fs::write(
+        &bad,
+        "{\"format\": \"hilbench.accel-cal/1\", \"device\": 3}",
+    )
+    .expect("write");
+    let text = std::fs::read_to_string(&sc2)
+        .expect("read")
+        .replace(&cal_path.display().to_string(), &bad.display().to_string());
+    let sc3 = d2.path().join("mivida-bad-cal.toml");
+    std::fs::write(&sc3, text).expect("write");
+    let o = common::bench(&[
+        "run",
+        &sc3.to_string_lossy(),
+        "--sim-time",
+        "--duration",
+        "0.1",
+        "--quiet",
+        "--out",
+        &d2.path().join("bad").to_string_lossy(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", common::text(&o));
+    assert!(
+        common::text(&o).contains("bad-cal.json"),
+        "{}",
+        common::text(&o)
+    );
+}

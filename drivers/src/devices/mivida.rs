@@ -219,16 +219,37 @@ pub struct MividaAccelDriver {
     name: String,
     rx: RxTracker,
     last: Option<MividaAccel>,
+    bias_mps2: [f64; 3],
+    gain: [f64; 3],
 }
 
 impl MividaAccelDriver {
-    /// A driver named `name` (for the record), no sample seen yet.
+    /// A driver named `name` (for the record), no sample seen yet, no calibration.
     pub fn new(name: impl Into<String>) -> Self {
         MividaAccelDriver {
             name: name.into(),
             rx: RxTracker::default(),
             last: None,
+            bias_mps2: [0.0; 3],
+            gain: [1.0; 3],
         }
+    }
+    /// Apply a calibration: each axis reads (m − bias)/gain, m/s²
+    /// (`calibration::accel`'s model m = gain·a + bias). `None` when a gain is
+    /// not a finite positive number or a bias is not finite.
+    pub fn with_calibration(mut self, bias_mps2: [f64; 3], gain: [f64; 3]) -> Option<Self> {
+        if bias_mps2.iter().any(|b| !b.is_finite())
+            || gain.iter().any(|g| !(g.is_finite() && *g > 0.0))
+        {
+            return None;
+        }
+        self.bias_mps2 = bias_mps2;
+        self.gain = gain;
+        Some(self)
+    }
+    /// The calibration applied: (bias m/s², gain).
+    pub fn calibration(&self) -> ([f64; 3], [f64; 3]) {
+        (self.bias_mps2, self.gain)
     }
     /// The last accepted sample.
     pub fn last_sample(&self) -> Option<MividaAccel> {
@@ -256,9 +277,14 @@ impl DeviceDriver for MividaAccelDriver {
         let (a, counter) = MividaAccel::decode(&rx.frame).inspect_err(|e| self.rx.error(e))?;
         let outcome = self.rx.accept(counter);
         if outcome != RxOutcome::Repeated {
-            put(state, 0, a.mivida_accel_x_mps2);
-            put(state, 1, a.mivida_accel_y_mps2);
-            put(state, 2, a.mivida_accel_z_mps2);
+            let m = [
+                a.mivida_accel_x_mps2,
+                a.mivida_accel_y_mps2,
+                a.mivida_accel_z_mps2,
+            ];
+            for (k, mk) in m.iter().enumerate() {
+                put(state, k, (mk - self.bias_mps2[k]) / self.gain[k]);
+            }
             put(state, 3, flag(a.mivida_accel_saturated));
             self.last = Some(a);
         }
