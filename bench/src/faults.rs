@@ -284,7 +284,7 @@ async fn run_case(
     }
     // Independent capture on the UDP bus: a python-can listener.
     let listener = match &opts.bus {
-        BusChoice::Udp { group, port } => start_listener(&dir, group, port),
+        BusChoice::Udp { group, port, .. } => start_listener(&dir, group, port),
         _ => None,
     };
     let run_opts = RunOptions {

@@ -37,6 +37,9 @@ pub enum BusChoice {
     Udp {
         group: Option<IpAddr>,
         port: Option<u16>,
+        /// `:lan` given: TTL 1 and datagrams from other hosts accepted
+        /// (python-can's default); otherwise host-only (TTL 0, local senders only).
+        lan: bool,
     },
     /// Kernel SocketCAN on this interface (vcan0, can0, vxcan0…).
     Kernel(String),
@@ -44,20 +47,25 @@ pub enum BusChoice {
 
 impl std::str::FromStr for BusChoice {
     type Err = String;
-    /// `sim`, `udp`, `udp:GROUP:PORT` (IPv4) / `udp:[GROUP]:PORT` (IPv6), or an interface name.
+    /// `sim`, `udp`, `udp:GROUP:PORT` (IPv4) / `udp:[GROUP]:PORT` (IPv6), each
+    /// with an optional `:lan` suffix (`udp:lan`), or an interface name.
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "sim" => Ok(BusChoice::Sim),
-            "udp" => Ok(BusChoice::Udp { group: None, port: None }),
+            "udp" => Ok(BusChoice::Udp { group: None, port: None, lan: false }),
+            "udp:lan" => Ok(BusChoice::Udp { group: None, port: None, lan: true }),
             _ if s.starts_with("udp:") => {
-                let rest = &s[4..];
+                let (rest, lan) = match s[4..].strip_suffix(":lan") {
+                    Some(r) => (r, true),
+                    None => (&s[4..], false),
+                };
                 let (g, p) = rest
                     .rsplit_once(':')
                     .ok_or_else(|| format!("bus '{s}': expected udp:GROUP:PORT"))?;
                 let g = g.trim_start_matches('[').trim_end_matches(']');
                 let group = g.parse::<IpAddr>().map_err(|e| format!("bus '{s}': group '{g}': {e}"))?;
                 let port = p.parse::<u16>().map_err(|e| format!("bus '{s}': port '{p}': {e}"))?;
-                Ok(BusChoice::Udp { group: Some(group), port: Some(port) })
+                Ok(BusChoice::Udp { group: Some(group), port: Some(port), lan })
             }
             _ if !s.is_empty() && s.len() <= 15 && s.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)) => {
                 Ok(BusChoice::Kernel(s.to_string()))
@@ -156,9 +164,12 @@ fn open_port(
             Some(s) => Ok(Box::new(s.port(name))),
             None => Err(BenchError::Config("simulated bus not created".into())),
         },
-        BusChoice::Udp { group, port } => {
+        BusChoice::Udp { group, port, lan } => {
             use drivers::transport::udp::{UdpBus, UdpConfig};
             let mut cfg = UdpConfig::default_ipv4();
+            if !*lan {
+                cfg = cfg.on_host_only();
+            }
             if let Some(g) = group {
                 cfg.group = *g;
             }

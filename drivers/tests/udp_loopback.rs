@@ -185,3 +185,26 @@ fn default_configs_match_python_can() {
         Err(BusError::NoInterface { .. })
     ));
 }
+
+/// The bench's default: a host-only bus (TTL 0, local senders only) still
+/// talks with a python-can-default peer (TTL 1) on the same host, both ways.
+#[test]
+fn host_only_bus_talks_with_a_ttl1_peer_on_this_host() {
+    let cfg = v4_config(9);
+    let mut a = UdpBus::open(cfg.clone().on_host_only()).expect("host-only port");
+    let mut b = UdpBus::open(cfg).expect("TTL-1 port");
+    let f = CanFrame::new(0x181, &[1, 2, 3]).unwrap();
+    a.send(&f).unwrap();
+    let got = b
+        .recv_until(b.now_ns() + SEC)
+        .unwrap()
+        .expect("TTL 0 reaches a local peer");
+    assert_eq!(got.frame, f);
+    let g = CanFrame::new(0x201, &[9]).unwrap();
+    b.send(&g).unwrap();
+    let got = a
+        .recv_until(a.now_ns() + SEC)
+        .expect("a local sender is admitted")
+        .expect("frame");
+    assert_eq!(got.frame, g);
+}

@@ -76,6 +76,10 @@ pub struct UdpConfig {
     pub interface: Option<String>,
     /// IPv6 hop limit / IPv4 TTL of sent datagrams (python-can: 1).
     pub hop_limit: u32,
+    /// Accept datagrams only from this host's own addresses (the addresses of
+    /// its interfaces when the bus opened); others are refused as
+    /// [`BusError::Malformed`] naming the sender. python-can: false.
+    pub host_only: bool,
 }
 
 impl UdpConfig {
@@ -86,7 +90,19 @@ impl UdpConfig {
             port: DEFAULT_PORT,
             interface: None,
             hop_limit: DEFAULT_HOP_LIMIT,
+            host_only: false,
         }
+    }
+
+    /// The same configuration kept on this host: TTL / hop limit 0 (Linux
+    /// loops the datagram back to local sockets and transmits it on no
+    /// interface) and datagrams from other hosts refused. python-can peers on
+    /// the same host still take part (their TTL-1 datagrams carry a local
+    /// source address). The bench's default.
+    pub fn on_host_only(mut self) -> Self {
+        self.hop_limit = 0;
+        self.host_only = true;
+        self
     }
 
     /// python-can's default (IPv6): `[ff15:7079:7468:6f6e:6465:6d6f:6d63:6173]:43113`, hop limit 1.
@@ -115,6 +131,8 @@ pub struct UdpBus {
     tx: OwnedFd,
     /// Local address of `tx`: datagrams from here are our own.
     own: SockAddr,
+    /// With `host_only`: this host's addresses when the bus opened.
+    local_addrs: Option<Vec<IpAddr>>,
     name: String,
     rx_buf: Box<[u8; RX_BUFFER_LEN]>,
     tx_buf: [u8; wire::MAX_ENCODED_LEN],
@@ -274,10 +292,16 @@ impl UdpBus {
             ));
         }
 
+        let local_addrs = if config.host_only {
+            Some(host_addresses().map_err(io("getifaddrs (host-only bus)"))?)
+        } else {
+            None
+        };
         Ok(UdpBus {
             rx,
             tx,
             own,
+            local_addrs,
             name,
             rx_buf: Box::new([0u8; RX_BUFFER_LEN]),
             tx_buf: [0u8; wire::MAX_ENCODED_LEN],
@@ -335,6 +359,18 @@ impl CanBus for UdpBus {
                 Ok(Some(d)) => {
                     if src.same_endpoint(&self.own) {
                         continue; // our own transmission, looped back
+                    }
+                    let from = src.socket_addr().map(|a| a.ip());
+                    if !source_allowed(self.local_addrs.as_deref(), from) {
+                        {
+                            return Err(BusError::Malformed {
+                                bus: self.name.clone(),
+                                reason: format!(
+                                    "datagram from {} refused: the bus is host-only (udp:…:lan accepts other hosts)",
+                                    from.map_or("an unknown address".to_string(), |ip| ip.to_string())
+                                ),
+                            });
+                        }
                     }
                     if d.truncated {
                         return Err(BusError::Malformed {
@@ -444,6 +480,53 @@ pub(crate) fn setsockopt_struct<T>(
     } else {
         Ok(())
     }
+}
+
+/// May a datagram from `from` enter? Always on an open bus (`local` None);
+/// on a host-only bus only from one of `local`.
+fn source_allowed(local: Option<&[IpAddr]>, from: Option<IpAddr>) -> bool {
+    match local {
+        None => true,
+        Some(l) => from.is_some_and(|ip| l.contains(&ip)),
+    }
+}
+
+/// Every address of this host's interfaces (getifaddrs), loopback included.
+fn host_addresses() -> std::io::Result<Vec<IpAddr>> {
+    let mut head: *mut libc::ifaddrs = std::ptr::null_mut();
+    // SAFETY: getifaddrs fills `head` with a list we free below.
+    if unsafe { libc::getifaddrs(&mut head) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    let mut out = vec![
+        IpAddr::V4(Ipv4Addr::LOCALHOST),
+        IpAddr::V6(Ipv6Addr::LOCALHOST),
+    ];
+    let mut p = head;
+    while !p.is_null() {
+        // SAFETY: `p` is a node of the list getifaddrs returned.
+        let ifa = unsafe { &*p };
+        if !ifa.ifa_addr.is_null() {
+            // SAFETY: ifa_addr points to a sockaddr whose family says its size.
+            let fam = unsafe { (*ifa.ifa_addr).sa_family } as libc::c_int;
+            if fam == libc::AF_INET {
+                // SAFETY: family AF_INET: a sockaddr_in.
+                let sin = unsafe { &*ifa.ifa_addr.cast::<libc::sockaddr_in>() };
+                out.push(IpAddr::V4(Ipv4Addr::from(
+                    sin.sin_addr.s_addr.to_ne_bytes(),
+                )));
+            } else if fam == libc::AF_INET6 {
+                // SAFETY: family AF_INET6: a sockaddr_in6.
+                let sin6 = unsafe { &*ifa.ifa_addr.cast::<libc::sockaddr_in6>() };
+                out.push(IpAddr::V6(Ipv6Addr::from(sin6.sin6_addr.s6_addr)));
+            }
+        }
+        p = ifa.ifa_next;
+    }
+    // SAFETY: `head` came from getifaddrs and is freed once.
+    unsafe { libc::freeifaddrs(head) };
+    out.dedup();
+    Ok(out)
 }
 
 /// A socket address in a `sockaddr_storage` (IPv4 or IPv6).
@@ -1147,5 +1230,31 @@ pub mod wire {
             buf[pos] = 0xcc; // not enough bytes left for a valid map after this
             assert!(decode(&buf[..n]).is_err());
         }
+    }
+}
+
+#[cfg(test)]
+mod host_only_tests {
+    use super::*;
+
+    #[test]
+    fn host_only_admits_this_hosts_addresses_and_refuses_others() {
+        let local = host_addresses().expect("getifaddrs");
+        assert!(local.contains(&IpAddr::V4(Ipv4Addr::LOCALHOST)));
+        // Every interface address of the host is admitted.
+        for ip in &local {
+            assert!(source_allowed(Some(&local), Some(*ip)), "{ip}");
+        }
+        // TEST-NET-3 and a documentation IPv6 address are nobody's here.
+        let foreign = IpAddr::V4(Ipv4Addr::new(203, 0, 113, 77));
+        assert!(!local.contains(&foreign));
+        assert!(!source_allowed(Some(&local), Some(foreign)));
+        assert!(!source_allowed(
+            Some(&local),
+            Some(IpAddr::V6(Ipv6Addr::new(0x2001, 0xdb8, 0, 0, 0, 0, 0, 7)))
+        ));
+        assert!(!source_allowed(Some(&local), None));
+        // An open bus (python-can's default) admits anyone.
+        assert!(source_allowed(None, Some(foreign)));
     }
 }
