@@ -419,16 +419,46 @@ fn real_main() -> Result<i32> {
             output,
         } => {
             let path = record_path(run);
-            let mut sink: Box<dyn std::io::Write> = match &output {
+            // A file output is written beside its name and renamed when complete:
+            // a refused or failed export leaves nothing behind.
+            let partial = output.as_ref().map(|p| {
+                let mut s = p.as_os_str().to_owned();
+                s.push(".partial");
+                std::path::PathBuf::from(s)
+            });
+            let mut sink: Box<dyn std::io::Write> = match &partial {
                 Some(p) => Box::new(std::io::BufWriter::new(
                     std::fs::File::create(p)
                         .with_context(|| format!("{}: cannot create", p.display()))?,
                 )),
                 None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
             };
-            let n = crate::export::export_candump(&path, &mut sink, bus.as_deref())?;
-            sink.flush()?;
+            let res = crate::export::export_candump(&path, &mut sink, bus.as_deref())
+                .map_err(anyhow::Error::from)
+                .and_then(|n| sink.flush().map(|_| n).map_err(anyhow::Error::from));
+            drop(sink);
+            let n = match res {
+                Ok(n) => n,
+                Err(e) => {
+                    if let Some(p) = &partial {
+                        let _ = std::fs::remove_file(p);
+                    }
+                    return Err(e);
+                }
+            };
+            if let (Some(tmp), Some(dst)) = (&partial, &output) {
+                std::fs::rename(tmp, dst).with_context(|| {
+                    format!("{}: cannot rename to {}", tmp.display(), dst.display())
+                })?;
+            }
             eprintln!("{n} frames exported from {}", path.display());
+            if !crate::recorder::ends_complete(&path) {
+                eprintln!(
+                    "warning: {} is truncated (no footer: the run was killed or is still writing): \
+                     exported the frames up to its last complete record; `bench recover` makes it complete",
+                    path.display()
+                );
+            }
             Ok(0)
         }
         Command::Recover { input, output } => {

@@ -557,7 +557,6 @@ fn export_of_a_truncated_record_reads_what_is_there() {
 }
 
 #[test]
-#[ignore = "open: `bench export` of a record without its footer exits 0 and does not say it is truncated (docs/bad-input.md); owner: bench export/recorder"]
 fn export_of_a_truncated_record_says_so() {
     let d = tempfile::tempdir().unwrap();
     let (_full, cut) = full_and_truncated(d.path());
@@ -620,7 +619,6 @@ fn not_an_mcap_is_refused_and_leaves_no_output() {
 }
 
 #[test]
-#[ignore = "open: `bench export -o FILE` of a non-MCAP input leaves an empty FILE behind (docs/bad-input.md); owner: bench export"]
 fn refused_export_leaves_no_output_file() {
     let d = tempfile::tempdir().unwrap();
     let junk = write(d.path(), "junk.mcap", b"hello, not a record\n");

@@ -35,7 +35,7 @@ use std::thread::JoinHandle;
 use drivers::frame::{CanFrame, TimestampSource};
 use thiserror::Error;
 
-pub use read::{for_each_frame, read_frames, recover, RecordedFrame, RecoverReport};
+pub use read::{ends_complete, for_each_frame, read_frames, recover, RecordedFrame, RecoverReport};
 
 /// Number of reference slots in a [`CycleRecord`].
 pub const REFERENCE_SLOTS: usize = 4;

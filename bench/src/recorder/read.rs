@@ -53,6 +53,21 @@ pub struct RecordedFrame {
     pub source: TimestampSource,
 }
 
+/// Does the file end with the MCAP end magic (a finished record, footer
+/// written)? False for a file cut mid-write, or one that cannot be read.
+pub fn ends_complete(path: &Path) -> bool {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return false;
+    };
+    let n = mcap::MAGIC.len() as i64;
+    if f.seek(SeekFrom::End(-n)).is_err() {
+        return false;
+    }
+    let mut tail = vec![0u8; mcap::MAGIC.len()];
+    f.read_exact(&mut tail).is_ok() && tail == mcap::MAGIC
+}
+
 /// Reads a possibly truncated MCAP file (no footer, partial last chunk)
 /// record by record up to the last complete one, and writes a valid MCAP to
 /// `path_out`; see [`recover_inner`]. A malformed record stops the reading
