@@ -7,6 +7,7 @@
 //! - [`fin_position`]: the fin position loop (feedforward + PI with anti-windup).
 //! - [`excitation`]: open-loop periodic excitation (multisine tables) for identification.
 //! - [`reference`]: reference profiles from the scenario (steps, chirps, holds).
+//! - [`robot`]: near-optimal tracking and regulation of a car-like robot (chained form).
 //! - [`zero`]: the open-loop controller (zero on every command slot).
 //! - [`metrics`]: step and tracking metrics of recorded signals.
 // Link the system OpenBLAS that clarabel's SDP cones need.
@@ -17,6 +18,7 @@ pub mod fin_position;
 pub mod metrics;
 pub mod params;
 pub mod reference;
+pub mod robot;
 pub mod zero;
 
 pub use fin_position::{FinPositionController, FinPositionParams};
