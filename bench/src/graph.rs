@@ -8,9 +8,13 @@ use controllers::fin_position::{FinPositionController, FinPositionParams};
 use controllers::reference::Profile;
 use controllers::Controller;
 use drivers::devices::mivida::{MividaAccelDriver, MividaPmaConfig, MividaPmaDriver};
-use drivers::devices::{AccelerometerDriver, DeviceDriver, FinServoDriver};
+use drivers::devices::{
+    AccelerometerDriver, DeviceDriver, FinServoDriver, RobotDriveDriver, RobotPoseDriver,
+    RobotSteerDriver,
+};
 use plant_emulators::fin_rig::{FinRig, FinRigConfig, FinRigParams};
 use plant_emulators::mivida::{MividaConfig, MividaParams, MividaPlatform};
+use plant_emulators::robot::{RobotConfig, RobotParams, RobotWorld};
 use serde::de::DeserializeOwned;
 
 /// Parse a scenario table into the owning crate's parameter type; errors name the table.
@@ -32,6 +36,9 @@ pub fn drivers(sc: &LoadedScenario) -> Vec<Box<dyn DeviceDriver>> {
             "fin_servo" => v.push(Box::new(FinServoDriver::new(&d.name))),
             "accelerometer" => v.push(Box::new(AccelerometerDriver::new(&d.name))),
             "mivida_accel" => v.push(Box::new(MividaAccelDriver::new(&d.name))),
+            "robot_drive" => v.push(Box::new(RobotDriveDriver::new(&d.name))),
+            "robot_steer" => v.push(Box::new(RobotSteerDriver::new(&d.name))),
+            "robot_pose" => v.push(Box::new(RobotPoseDriver::new(&d.name))),
             // A bad geometry is reported by `controller` and `emulator` (mivida_pma_config).
             "mivida_pmas" => {
                 if let Ok(d) = mivida_pma_config(sc).and_then(|cfg| {
@@ -57,6 +64,15 @@ pub fn dbc_senders(sc: &LoadedScenario) -> Vec<&'static str> {
     }
     if sc.has_device("mivida_accel") {
         s.push("MividaAccel");
+    }
+    for (kind, node) in [
+        ("robot_drive", "RobotDrive"),
+        ("robot_steer", "RobotSteer"),
+        ("robot_pose", "RobotPose"),
+    ] {
+        if sc.has_device(kind) {
+            s.push(node);
+        }
     }
     if sc.has_device("mivida_pmas") {
         s.extend([
@@ -106,6 +122,14 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             })?;
             Ok(Box::new(c))
         }
+        "robot_tracking" => {
+            let p: controllers::robot::controller::RobotTrackingParams =
+                parse_table(sc, "controller.params", &sc.scenario.controller.params)?;
+            let c = controllers::robot::controller::RobotTrackingController::new(&p).map_err(|e| {
+                BenchError::Scenario(format!("{}: [controller.params]: {e}", sc.origin))
+            })?;
+            Ok(Box::new(c))
+        }
         "zero" => {
             if sc.has_device("mivida_pmas") {
                 mivida_pma_config(sc)?;
@@ -120,7 +144,7 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             Ok(Box::new(controllers::zero::ZeroController::new(names)))
         }
         other => Err(BenchError::Scenario(format!(
-            "{}: controller.kind: unknown controller '{other}' (known: fin_position, zero)",
+            "{}: controller.kind: unknown controller '{other}' (known: fin_position, robot_tracking, zero)",
             sc.origin
         ))),
     }
@@ -138,7 +162,32 @@ pub fn emulator(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchE
     if sc.has_device("mivida_pmas") || sc.has_device("mivida_accel") {
         return mivida_platform(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
     }
+    if sc.has_device("robot_drive") || sc.has_device("robot_steer") || sc.has_device("robot_pose") {
+        return robot_world(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
+    }
     fin_rig(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>))
+}
+
+/// The car-like robot's drives and pose sensor on one physics world.
+pub fn robot_world(sc: &LoadedScenario) -> Result<Option<RobotWorld>, BenchError> {
+    let emulate = [
+        sc.is_emulated("robot_drive"),
+        sc.is_emulated("robot_steer"),
+        sc.is_emulated("robot_pose"),
+    ];
+    if !emulate.iter().any(|e| *e) {
+        return Ok(None);
+    }
+    let params: RobotParams = parse_table(sc, "emulator", &sc.scenario.emulator)?;
+    let cfg = RobotConfig {
+        params,
+        emulate,
+        cycle_s: 1.0 / sc.scenario.cycle_hz,
+        seed: sc.scenario.seed,
+    };
+    RobotWorld::new(cfg)
+        .map(Some)
+        .map_err(|e| BenchError::Scenario(format!("{}: [emulator]: {e}", sc.origin)))
 }
 
 /// The MIVIDA experiment's platform (six PMAs and the payload accelerometer

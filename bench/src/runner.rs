@@ -706,6 +706,27 @@ impl Emulator for plant_emulators::fin_rig::FinRig {
     }
 }
 
+impl EmulatorEvents for plant_emulators::robot::RobotWorld {
+    fn drain_events(&mut self, push: &mut dyn FnMut(u64, EventKind, u32, f64)) {
+        drain_rig_events(|| self.events().pop(), push)
+    }
+}
+
+impl Emulator for plant_emulators::robot::RobotWorld {
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        let st = self.stats();
+        vec![
+            ("commands_ok", st.commands_ok),
+            ("crc_errors", st.crc_errors),
+            ("counter_errors", st.counter_errors),
+            ("malformed_frames", st.malformed_frames),
+            ("watchdog_trips", st.watchdog_trips),
+            ("syncs", st.syncs),
+            ("steer_stop_steps", st.steer_stop_steps),
+        ]
+    }
+}
+
 impl BusNode for Box<dyn Emulator> {
     fn name(&self) -> &str {
         (**self).name()

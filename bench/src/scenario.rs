@@ -19,6 +19,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         include_str!("../../scenarios/fin-servo-faults.toml"),
     ),
     ("mivida", include_str!("../../scenarios/mivida.toml")),
+    (
+        "robot-state-feedback",
+        include_str!("../../scenarios/robot-state-feedback.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.
@@ -287,7 +291,17 @@ pub fn parse(text: &str, file: &str) -> Result<LoadedScenario, ScenarioError> {
     for (i, d) in scenario.devices.iter().enumerate() {
         // mivida_accel: the MIVIDA payload accelerometer node; mivida_pmas: the
         // platform's six PMA nodes as one device (their currents share frames).
-        const KINDS: &[&str] = &["fin_servo", "accelerometer", "mivida_accel", "mivida_pmas"];
+        // robot_drive, robot_steer, robot_pose: the car-like robot's drive-wheel
+        // motor, steering motor and pose sensor.
+        const KINDS: &[&str] = &[
+            "fin_servo",
+            "accelerometer",
+            "mivida_accel",
+            "mivida_pmas",
+            "robot_drive",
+            "robot_steer",
+            "robot_pose",
+        ];
         if !KINDS.contains(&d.kind.as_str()) {
             return Err(invalid(
                 &format!("devices[{i}].kind"),

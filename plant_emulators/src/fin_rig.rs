@@ -229,11 +229,18 @@ pub struct EventQueue {
     dropped: u64,
 }
 
+impl Default for EventQueue {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl EventQueue {
     /// Events held before new ones are dropped.
     pub const CAPACITY: usize = 64;
 
-    fn new() -> Self {
+    /// An empty queue.
+    pub fn new() -> Self {
         let blank = RigEvent {
             t_ns: 0,
             kind: RigEventKind::WatchdogCleared,
@@ -246,7 +253,8 @@ impl EventQueue {
         }
     }
 
-    fn push(&mut self, ev: RigEvent) {
+    /// Queue `ev` (counted as dropped when full); never allocates.
+    pub fn push(&mut self, ev: RigEvent) {
         if self.len == Self::CAPACITY {
             self.dropped += 1;
             return;

@@ -10,6 +10,9 @@
 //! - [`mivida`]: the MIVIDA platform (payload on mounts, six PMAs, payload
 //!   accelerometer, inertial shaker), its linearised model and exact FRFs.
 //!
+//! - [`robot`]: the car-like robot (kinematics (83)), its drive and steering
+//!   motors and pose sensor.
+//!
 //! Emulators use the drivers' protocol and transports; they never see a
 //! controller or the bench.
 pub mod accelerometer;
@@ -17,6 +20,7 @@ pub mod fin_rig;
 pub mod fin_servo;
 pub mod mivida;
 pub mod params;
+pub mod robot;
 
 pub use accelerometer::{AccelParams, AccelSample, Accelerometer};
 pub use fin_rig::{

@@ -11,9 +11,11 @@
 //! - [`state_feedback`]: the sub-optimal (39) and near-optimal (49), (52)–(53)
 //!   state feedbacks, the optimality residue (40), (54) and the cost (24).
 //! - [`tracking`]: the law as it runs on a measured pose, with its figures.
+//! - [`controller`]: the bench controller `robot_tracking` (bus law + shadow).
 //! - [`sim`]: a pure kinematic simulation of a law (no bus).
 
 pub mod chained;
+pub mod controller;
 pub mod reference;
 pub mod riccati;
 pub mod sim;

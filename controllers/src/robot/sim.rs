@@ -36,7 +36,7 @@ pub struct SimResult {
     pub final_pose: [f64; 4],
 }
 
-fn rk4(g: &CarGeometry, pose: [f64; 4], w1: f64, w2: f64, h: f64) -> [f64; 4] {
+pub(crate) fn rk4(g: &CarGeometry, pose: [f64; 4], w1: f64, w2: f64, h: f64) -> [f64; 4] {
     let add =
         |x: [f64; 4], k: [f64; 4], c: f64| -> [f64; 4] { std::array::from_fn(|i| x[i] + c * k[i]) };
     let k1 = g.kinematics(pose, w1, w2);

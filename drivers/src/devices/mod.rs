@@ -16,11 +16,13 @@
 mod accelerometer;
 mod fin_servo;
 pub mod mivida;
+mod robot;
 mod sync_master;
 
 pub use accelerometer::AccelerometerDriver;
 pub use fin_servo::FinServoDriver;
 pub use mivida::{MividaAccelDriver, MividaPmaDriver};
+pub use robot::{RobotDriveDriver, RobotPoseDriver, RobotSteerDriver};
 pub use sync_master::SyncMaster;
 
 use crate::frame::RxFrame;
