@@ -1,0 +1,180 @@
+//! The car-like robot (issue 6) over the simulated bus in virtual time,
+//! against a pure kinematic simulation of the same controller (no bus,
+//! `controllers::robot::sim`).
+//!
+//! `robot-state-feedback` flies the near-optimal law over the bus (the
+//! sub-optimal one in its kinematic shadow); the same scenario with
+//! `variant = "sub_optimal"` flies the sub-optimal law over the bus. So both
+//! residues below come from bus trajectories of their own law.
+//!
+//! Tolerances: the bus run differs from the kinematic simulation by the
+//! pose noise, the encoders' and DBC's quantisation, one cycle of bus
+//! latency and the drives' 10 ms lag (which the simulation models with the
+//! same lag and limits): residue integrals within 30 %, costs within 5 %,
+//! final ‖x_e‖ within 30 %.
+
+mod common;
+use common::*;
+
+use controllers::robot::controller::{RobotTrackingController, RobotTrackingParams};
+use controllers::robot::sim::{simulate, Actuators};
+use std::path::Path;
+
+fn scenario_text() -> String {
+    std::fs::read_to_string(root().join("scenarios/robot-state-feedback.toml")).unwrap()
+}
+
+fn run_bus(dir: &Path, text: &str) -> serde_json::Value {
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = dir.join("out");
+    let o = bench(&[
+        "run",
+        path.to_str().unwrap(),
+        "--bus",
+        "sim",
+        "--sim-time",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text_of(&o));
+    summary(&out)
+}
+
+fn text_of(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn metric(s: &serde_json::Value, name: &str) -> f64 {
+    s["metrics"][name]["value"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary has no metric {name}"))
+}
+
+/// The kinematic simulation of the scenario's own controller parameters.
+fn sim(variant: &str, act: Actuators) -> (f64, f64, f64, f64) {
+    let v: toml::Table = toml::from_str(&scenario_text()).unwrap();
+    let mut p: RobotTrackingParams = v["controller"]["params"].clone().try_into().unwrap();
+    p.variant = variant.into();
+    p.shadow = false;
+    let c = RobotTrackingController::new(&p).unwrap();
+    let mut law = c.law().clone();
+    let pose0: [f64; 4] = v["emulator"]["initial_pose"].clone().try_into().unwrap();
+    let t_end: f64 = v["duration_s"].as_float().unwrap();
+    let res = simulate(&mut law, pose0, 1e-3, t_end, act, 1000);
+    let f = law.figures();
+    (
+        f.residue_integral,
+        f.cost(),
+        res.final_tracking_error,
+        f.cost_state,
+    )
+}
+
+fn lag() -> Actuators {
+    let v: toml::Table = toml::from_str(&scenario_text()).unwrap();
+    let e = &v["emulator"];
+    Actuators::Lag {
+        wheel_tau_s: e["drive"]["tau_s"].as_float().unwrap(),
+        steer_tau_s: e["steer"]["tau_s"].as_float().unwrap(),
+        wheel_rate_max_radps: e["drive"]["rate_max_radps"].as_float().unwrap(),
+        steer_rate_max_radps: e["steer"]["rate_max_radps"].as_float().unwrap(),
+    }
+}
+
+#[test]
+fn state_feedback_over_the_bus_matches_the_kinematic_simulation() {
+    let d = tempfile::tempdir().unwrap();
+    let text = scenario_text();
+    let near = run_bus(&d.path().join("near"), &text);
+    let sub_text = text.replace("variant = \"near_optimal\"", "variant = \"sub_optimal\"");
+    assert_ne!(sub_text, text);
+    let sub = run_bus(&d.path().join("sub"), &sub_text);
+    assert_eq!(near["pass"], true, "{}", near["metrics"]);
+
+    let bus_near = (
+        metric(&near, "residue_near_optimal"),
+        metric(&near, "cost_near_optimal"),
+        metric(&near, "final_tracking_error"),
+    );
+    let bus_sub = (
+        metric(&sub, "residue_sub_optimal"),
+        metric(&sub, "cost_sub_optimal"),
+        metric(&sub, "final_tracking_error"),
+    );
+    let sim_near = sim("near_optimal", lag());
+    let sim_sub = sim("sub_optimal", lag());
+    let ideal_near = sim("near_optimal", Actuators::Ideal);
+    let ideal_sub = sim("sub_optimal", Actuators::Ideal);
+    eprintln!(
+        "bus   near: residue {:.4e} J {:.3} |xe| {:.2e}",
+        bus_near.0, bus_near.1, bus_near.2
+    );
+    eprintln!(
+        "bus   sub:  residue {:.4e} J {:.3} |xe| {:.2e}",
+        bus_sub.0, bus_sub.1, bus_sub.2
+    );
+    eprintln!(
+        "sim   near: residue {:.4e} J {:.3} |xe| {:.2e} (drive lag)",
+        sim_near.0, sim_near.1, sim_near.2
+    );
+    eprintln!(
+        "sim   sub:  residue {:.4e} J {:.3} |xe| {:.2e} (drive lag)",
+        sim_sub.0, sim_sub.1, sim_sub.2
+    );
+    eprintln!(
+        "ideal near: residue {:.4e} J {:.3} |xe| {:.2e}",
+        ideal_near.0, ideal_near.1, ideal_near.2
+    );
+    eprintln!(
+        "ideal sub:  residue {:.4e} J {:.3} |xe| {:.2e}",
+        ideal_sub.0, ideal_sub.1, ideal_sub.2
+    );
+
+    // The paper's claim, on bus trajectories of each law.
+    assert!(
+        bus_near.0 * 10.0 <= bus_sub.0,
+        "near {:.3e} vs sub {:.3e}",
+        bus_near.0,
+        bus_sub.0
+    );
+    // Bus against the kinematic simulation with the same drive lag.
+    for (b, s, what) in [(bus_near, sim_near, "near"), (bus_sub, sim_sub, "sub")] {
+        assert!(
+            (b.0 - s.0).abs() <= 0.3 * s.0,
+            "{what}: residue bus {:.4e} vs sim {:.4e}",
+            b.0,
+            s.0
+        );
+        assert!(
+            (b.1 - s.1).abs() <= 0.05 * s.1,
+            "{what}: cost bus {:.3} vs sim {:.3}",
+            b.1,
+            s.1
+        );
+        // The 10 ms drive lag leaves a steady ‖x_e‖ of a few mm on the moving
+        // reference (ideal actuators: ≈ 1e-5): bus and simulation agree on it.
+        assert!(
+            b.2 < 1e-2 && (b.2 - s.2).abs() <= 0.3 * s.2,
+            "{what}: final |xe| bus {:.2e} sim {:.2e}",
+            b.2,
+            s.2
+        );
+    }
+    // Ideal actuators track to the ZOH floor; the lag is what leaves mm.
+    assert!(ideal_near.2 < 1e-4 && ideal_sub.2 < 1e-4);
+    // The shadow (sub-optimal law on the controller's kinematic model, ideal
+    // actuators) agrees with the ideal-actuator simulation.
+    let shadow = metric(&near, "residue_sub_optimal");
+    assert!(
+        (shadow - ideal_sub.0).abs() <= 0.05 * ideal_sub.0,
+        "shadow {shadow:.4e} vs ideal sim {:.4e}",
+        ideal_sub.0
+    );
+}
