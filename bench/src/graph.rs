@@ -123,8 +123,9 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             Ok(Box::new(c))
         }
         "robot_tracking" => {
-            let p: controllers::robot::controller::RobotTrackingParams =
+            let mut p: controllers::robot::controller::RobotTrackingParams =
                 parse_table(sc, "controller.params", &sc.scenario.controller.params)?;
+            p.cycle_s = 1.0 / sc.scenario.cycle_hz;
             let c = controllers::robot::controller::RobotTrackingController::new(&p).map_err(|e| {
                 BenchError::Scenario(format!("{}: [controller.params]: {e}", sc.origin))
             })?;

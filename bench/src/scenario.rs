@@ -23,6 +23,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         "robot-state-feedback",
         include_str!("../../scenarios/robot-state-feedback.toml"),
     ),
+    (
+        "robot-output-feedback",
+        include_str!("../../scenarios/robot-output-feedback.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.

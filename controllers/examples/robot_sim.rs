@@ -3,6 +3,7 @@
 //! `cargo run --release -p controllers --example robot_sim [t_end_s]`
 
 use controllers::robot::chained::CarGeometry;
+use controllers::robot::observer::Observer;
 use controllers::robot::reference::SinusoidalReference;
 use controllers::robot::riccati::{PeriodicRiccati, RiccatiSpec};
 use controllers::robot::sim::{simulate, Actuators};
@@ -45,14 +46,39 @@ fn main() {
     };
     let pose0 = g.from_chained([-2.0, -1.0, std::f64::consts::PI, 0.0]);
     println!("pose0 = {pose0:?}");
-    for v in [Variant::SubOptimal, Variant::NearOptimal] {
+    let kappa: f64 = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1e4);
+    for (v, of) in [
+        (Variant::SubOptimal, false),
+        (Variant::NearOptimal, false),
+        (Variant::SubOptimal, true),
+        (Variant::NearOptimal, true),
+    ] {
         let mut law = TrackingLaw::new(g, r, w, v, ric.clone(), 10.0);
+        if of {
+            law = law.with_observer(if std::env::args().nth(3).is_some() {
+                Observer::new([-1.0, 0.0, 0.0], 2.0, 2100, kappa).with_growing_window()
+            } else {
+                Observer::new([-1.0, 0.0, 0.0], 2.0, 2100, kappa)
+            });
+        }
         let res = simulate(&mut law, pose0, 1e-3, t_end, Actuators::Ideal, 5000);
         let f = law.figures();
         println!(
-            "{v:?}: residue(t>=10) {:.6e} all {:.6e} J {:.4} (state {:.4}, control {:.4}) final |xe| {:.3e} clamped {}",
+            "{v:?} output={of}: residue(t>=10) {:.6e} all {:.6e} J {:.4} (state {:.4}, control {:.4}) final |xe| {:.3e} clamped {}",
             f.residue_integral, f.residue_integral_all, f.cost(), f.cost_state, f.cost_control, res.final_tracking_error, law.clamped()
         );
+        if let Some(o) = law.observer() {
+            println!(
+                "observer: error {:.3e} max cond {:.3e} floored {} |L| {:.3e}",
+                law.observer_error(),
+                o.max_cond(),
+                o.floored_cycles(),
+                o.gain().norm()
+            );
+        }
         for (t, e, r) in res.log.iter().step_by(2) {
             print!("[{t:.0} {e:.2e} {r:.2e}] ");
         }

@@ -13,10 +13,16 @@
 //! metrics say which is which: `residue_near_optimal`, `cost_near_optimal`…
 //! for both laws, `final_tracking_error` (the bus run's ‖x_e‖) and
 //! `final_tracking_error_shadow`.
+//!
+//! `feedback = "output"` (section IV): the law uses only x_c, y_c and the
+//! observer (58) ([`super::observer`]); the measured θ_c, φ_c serve only the
+//! diagnostic `observer_error_final` (‖z − ẑ‖ at the end), beside
+//! `observer_max_cond` (largest cond(S_o)) and `observer_floored_cycles`.
 
 use serde::Deserialize;
 
 use super::chained::CarGeometry;
+use super::observer::Observer;
 use super::reference::SinusoidalReference;
 use super::riccati::{PeriodicRiccati, RiccatiSpec};
 use super::sim::rk4;
@@ -67,6 +73,25 @@ pub struct RobotTrackingParams {
     pub riccati_knots: usize,
     /// RK4 sub-steps per knot of the offline sweep.
     pub riccati_substeps: usize,
+    /// "state" (section III, default) or "output" (section IV: only x_c, y_c).
+    #[serde(default = "default_feedback")]
+    pub feedback: String,
+    /// Output feedback: ẑ(t0) (the paper: [−1, 0, 0]).
+    #[serde(default)]
+    pub observer_initial: Option<[f64; 3]>,
+    /// Output feedback: the window δ_o of (63) (s; the paper: 2).
+    #[serde(default)]
+    pub observer_window_s: Option<f64>,
+    /// Output feedback: the bound κ_max on cond(Ŝ_o) (see [`super::observer`]).
+    #[serde(default)]
+    pub observer_kappa_max: Option<f64>,
+    /// The controller period (s): set by the bench from `cycle_hz`.
+    #[serde(default)]
+    pub cycle_s: f64,
+}
+
+fn default_feedback() -> String {
+    "state".into()
 }
 
 /// Why a robot controller could not be built.
@@ -78,6 +103,12 @@ pub enum RobotParamsError {
     /// `variant` is neither law.
     #[error("variant = '{0}': use near_optimal or sub_optimal")]
     Variant(String),
+    /// `feedback` is neither.
+    #[error("feedback = '{0}': use state or output")]
+    Feedback(String),
+    /// An observer field missing for output feedback.
+    #[error("{0} is required when feedback = \"output\"")]
+    Missing(&'static str),
     /// The offline Riccati solution failed.
     #[error("riccati: {0}")]
     Riccati(#[from] super::riccati::RiccatiError),
@@ -182,28 +213,66 @@ impl RobotTrackingController {
             Variant::NearOptimal => Variant::SubOptimal,
             Variant::SubOptimal => Variant::NearOptimal,
         };
-        let shadow = p.shadow.then(|| Shadow {
-            law: TrackingLaw::new(
+        let observer = match p.feedback.as_str() {
+            "state" => None,
+            "output" => {
+                let z0 = p
+                    .observer_initial
+                    .ok_or(RobotParamsError::Missing("observer_initial"))?;
+                for v in z0 {
+                    ParamError::check(v.is_finite(), "observer_initial", v, "must be finite")?;
+                }
+                let w = p
+                    .observer_window_s
+                    .ok_or(RobotParamsError::Missing("observer_window_s"))?;
+                ParamError::check(
+                    w.is_finite() && w > 0.0 && w <= 60.0,
+                    "observer_window_s",
+                    w,
+                    "must be in (0, 60] s",
+                )?;
+                let k = p
+                    .observer_kappa_max
+                    .ok_or(RobotParamsError::Missing("observer_kappa_max"))?;
+                ParamError::check(
+                    k.is_finite() && k >= 10.0,
+                    "observer_kappa_max",
+                    k,
+                    "must be >= 10",
+                )?;
+                ParamError::check(
+                    p.cycle_s.is_finite() && p.cycle_s > 0.0,
+                    "cycle_s",
+                    p.cycle_s,
+                    "must be positive",
+                )?;
+                let capacity = (w / p.cycle_s).ceil() as usize + 16;
+                Some(Observer::new(z0, w, capacity, k).with_growing_window())
+            }
+            other => return Err(RobotParamsError::Feedback(other.into())),
+        };
+        let make = |v: Variant, p2: PeriodicRiccati| {
+            let law = TrackingLaw::new(
                 geometry,
                 reference,
                 weights,
-                other,
-                p2.clone(),
+                v,
+                p2,
                 p.residue_window_start_s,
-            ),
+            );
+            match &observer {
+                Some(o) => law.with_observer(o.clone()),
+                None => law,
+            }
+        };
+        let shadow = p.shadow.then(|| Shadow {
+            law: make(other, p2.clone()),
             pose: None,
             rates: (0.0, 0.0),
             t_last_s: 0.0,
         });
         Ok(RobotTrackingController {
-            law: TrackingLaw::new(
-                geometry,
-                reference,
-                weights,
-                variant,
-                p2,
-                p.residue_window_start_s,
-            ),
+            law: make(variant, p2),
             shadow,
         })
     }
@@ -281,6 +350,11 @@ impl Controller for RobotTrackingController {
         m.push(("theta_clamped_cycles", self.law.clamped() as f64));
         if let Some(s) = &self.shadow {
             m.push(("final_tracking_error_shadow", norm(s.law.tracking_error())));
+        }
+        if let Some(o) = self.law.observer() {
+            m.push(("observer_error_final", self.law.observer_error()));
+            m.push(("observer_max_cond", o.max_cond()));
+            m.push(("observer_floored_cycles", o.floored_cycles() as f64));
         }
         m
     }

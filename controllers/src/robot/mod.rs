@@ -12,10 +12,12 @@
 //!   state feedbacks, the optimality residue (40), (54) and the cost (24).
 //! - [`tracking`]: the law as it runs on a measured pose, with its figures.
 //! - [`controller`]: the bench controller `robot_tracking` (bus law + shadow).
+//! - [`observer`]: the observer (58) with the gain (66) of Lemma 5, kept well conditioned.
 //! - [`sim`]: a pure kinematic simulation of a law (no bus).
 
 pub mod chained;
 pub mod controller;
+pub mod observer;
 pub mod reference;
 pub mod riccati;
 pub mod sim;

@@ -10,6 +10,7 @@
 use nalgebra::Vector3;
 
 use super::chained::{tracking_error, CarGeometry, Chained};
+use super::observer::Observer;
 use super::reference::SinusoidalReference;
 use super::riccati::PeriodicRiccati;
 use super::state_feedback::{evaluate, Feedback, RunFigures, Variant, Weights};
@@ -34,10 +35,23 @@ pub struct TrackingLaw {
     t_ref_s: f64,
     t_last_s: Option<f64>,
     last_xe: Chained,
+    last_xe_true: Chained,
     last_feedback: Option<Feedback>,
     figures: RunFigures,
     clamped: u64,
     hold_s: f64,
+    observer: Option<Observer>,
+    held: Held,
+    observer_error: f64,
+}
+
+/// What the last cycle applied, for the observer's next step.
+#[derive(Debug, Clone, Copy, Default)]
+struct Held {
+    mu: f64,
+    v2: f64,
+    u2d: f64,
+    x1e: f64,
 }
 
 impl TrackingLaw {
@@ -61,11 +75,34 @@ impl TrackingLaw {
             t_ref_s: 0.0,
             t_last_s: None,
             last_xe: [0.0; 4],
+            last_xe_true: [0.0; 4],
             last_feedback: None,
             figures: RunFigures::default(),
             clamped: 0,
             hold_s: 0.0,
+            observer: None,
+            held: Held::default(),
+            observer_error: f64::NAN,
         }
+    }
+
+    /// Output feedback (section IV): the law sees only (x_c, y_c) and
+    /// estimates z = [x2e, x3e, x4e] with `observer`; θ_c and φ_c for the
+    /// control map come from the estimate. The measured θ_c, φ_c are used only
+    /// for the diagnostic ‖z − ẑ‖.
+    pub fn with_observer(mut self, observer: Observer) -> Self {
+        self.observer = Some(observer);
+        self
+    }
+
+    /// The observer, if output feedback.
+    pub fn observer(&self) -> Option<&Observer> {
+        self.observer.as_ref()
+    }
+
+    /// ‖z − ẑ‖ at the last cycle (z from the measured pose; NaN for state feedback).
+    pub fn observer_error(&self) -> f64 {
+        self.observer_error
     }
 
     /// Back to t = 0, x_d = 0, figures cleared.
@@ -74,10 +111,16 @@ impl TrackingLaw {
         self.t_ref_s = 0.0;
         self.t_last_s = None;
         self.last_xe = [0.0; 4];
+        self.last_xe_true = [0.0; 4];
         self.last_feedback = None;
         self.figures = RunFigures::default();
         self.clamped = 0;
         self.hold_s = 0.0;
+        self.held = Held::default();
+        self.observer_error = f64::NAN;
+        if let Some(o) = &mut self.observer {
+            o.reset();
+        }
     }
 
     /// Advances x_d to `t_s` (forward only).
@@ -104,10 +147,49 @@ impl TrackingLaw {
         pose[3] = pose[3].clamp(-THETA_LIMIT_RAD, THETA_LIMIT_RAD);
         self.advance_reference(t_s);
         let x = self.geometry.to_chained(pose);
-        let xe = tracking_error(x, self.xd);
+        let xe_true = tracking_error(x, self.xd);
         let p2 = self.riccati.eval(t_s);
         let u2d = self.reference.u2d(t_s);
-        let fb = evaluate(self.variant, &self.weights, &p2, xe, u2d, Vector3::zeros());
+        let (xe, extra, pose) = match &mut self.observer {
+            None => (xe_true, Vector3::zeros(), pose),
+            Some(obs) => {
+                // x1e and z1 = x2e depend on (x_c, y_c) only.
+                let (x1e, z1) = (xe_true[0], xe_true[1]);
+                match self.t_last_s {
+                    None => obs.record(t_s, 0.0),
+                    Some(t0) => {
+                        let h = t_s - t0;
+                        if h > 0.0 {
+                            obs.record(t_s, self.held.mu * h);
+                            obs.update_gain();
+                            obs.step(
+                                h,
+                                self.held.mu,
+                                self.held.v2,
+                                self.held.u2d,
+                                self.held.x1e,
+                                z1,
+                            );
+                        }
+                    }
+                }
+                let zh = obs.estimate();
+                let d = zh - Vector3::new(xe_true[1], xe_true[2], xe_true[3]);
+                self.observer_error = d.norm();
+                let innov = z1 - zh[0];
+                // (72): Y_o = Y_s(ẑ) + q2 C2ᵀ (z1 − ẑ1) + P2 L (z1 − ẑ1).
+                let extra =
+                    Vector3::new(self.weights.q2 * innov, 0.0, 0.0) + p2 * obs.gain() * innov;
+                let xe_hat = [x1e, zh[0], zh[1], zh[2]];
+                // Chained x from (x_c, y_c) and ẑ, then θ_c, φ_c for the control map.
+                let xd = self.xd;
+                let x3 = zh[1] + xd[2] + xd[3] * x1e;
+                let x4 = zh[2] + xd[3];
+                let est = self.geometry.from_chained([x[0], x[1], x3, x4]);
+                (xe_hat, extra, [pose[0], pose[1], est[2], est[3]])
+            }
+        };
+        let fb = evaluate(self.variant, &self.weights, &p2, xe, u2d, extra);
         // Each sample is weighted by the time until the next one (ZOH).
         if let (Some(t0), Some(prev)) = (self.t_last_s, self.last_feedback) {
             let dt = t_s - t0;
@@ -125,6 +207,7 @@ impl TrackingLaw {
         }
         self.t_last_s = Some(t_s);
         self.last_xe = xe;
+        self.last_xe_true = xe_true;
         self.last_feedback = Some(fb);
         // Feed-forward at the middle of the coming hold interval (its length
         // taken from the last one): the reference is continuous, the drives
@@ -133,11 +216,23 @@ impl TrackingLaw {
         let tm = t_s + 0.5 * self.hold_s;
         let u1 = self.reference.u1d(tm) + fb.v1;
         let u2 = self.reference.u2d(tm) + fb.v2;
+        self.held = Held {
+            mu: u1,
+            v2: fb.v2,
+            u2d: self.reference.u2d(tm),
+            x1e: xe[0],
+        };
         self.geometry.to_wheel_rates(pose, u1, u2)
     }
 
-    /// The last tracking error x_e.
+    /// The last tracking error x_e from the measured pose (for output
+    /// feedback: from the measured θ_c, φ_c the law itself does not use).
     pub fn tracking_error(&self) -> Chained {
+        self.last_xe_true
+    }
+
+    /// The tracking error the law used (x̂_e = [x1e, ẑ] for output feedback).
+    pub fn law_tracking_error(&self) -> Chained {
         self.last_xe
     }
 
