@@ -5,6 +5,7 @@
 //! on that trajectory.
 
 use controllers::robot::chained::CarGeometry;
+use controllers::robot::observer::Observer;
 use controllers::robot::reference::SinusoidalReference;
 use controllers::robot::riccati::{PeriodicRiccati, RiccatiSpec};
 use controllers::robot::sim::{simulate, Actuators, SimResult};
@@ -12,6 +13,12 @@ use controllers::robot::state_feedback::{RunFigures, Variant, Weights};
 use controllers::robot::tracking::TrackingLaw;
 
 fn run(variant: Variant, t_end_s: f64) -> (SimResult, RunFigures) {
+    let (r, f, _) = run_with(variant, t_end_s, None);
+    (r, f)
+}
+
+/// With `observer = Some(κ_max)`: output feedback, δ_o = 2 s, ẑ(t0) = (−1, 0, 0).
+fn run_with(variant: Variant, t_end_s: f64, observer: Option<f64>) -> (SimResult, RunFigures, f64) {
     let r = SinusoidalReference::paper();
     let w = Weights::paper();
     let spec = RiccatiSpec {
@@ -30,9 +37,42 @@ fn run(variant: Variant, t_end_s: f64) -> (SimResult, RunFigures) {
     };
     let pose0 = g.from_chained([-2.0, -1.0, std::f64::consts::PI, 0.0]);
     let mut law = TrackingLaw::new(g, r, w, variant, p2, 10.0);
+    if let Some(kappa) = observer {
+        law = law
+            .with_observer(Observer::new([-1.0, 0.0, 0.0], 2.0, 2100, kappa).with_growing_window());
+    }
     let res = simulate(&mut law, pose0, 1e-3, t_end_s, Actuators::Ideal, 100);
     assert_eq!(law.clamped(), 0, "θ_c left (−1.5, 1.5) rad");
-    (res, law.figures())
+    (res, law.figures(), law.observer_error())
+}
+
+/// Output feedback (section IV) with only (x_c, y_c) used: the observer
+/// error converges, both laws track, and the near-optimal residue over
+/// t ≥ 10 s is ≥ 10× lower (at κ_max = 1e3, the scenario's value).
+#[test]
+fn output_feedback_converges_and_near_optimal_residue_is_ten_times_lower() {
+    let (so, fso, eso) = run_with(Variant::SubOptimal, 60.0, Some(1e3));
+    let (no, fno, eno) = run_with(Variant::NearOptimal, 60.0, Some(1e3));
+    eprintln!(
+        "output feedback: residue(t≥10) sub {:.4e} near {:.4e} ratio {:.1}; J sub {:.3} ({:.3} + {:.3}) near {:.3} ({:.3} + {:.3}); |xe| {:.2e} {:.2e}; observer error {:.2e} {:.2e}",
+        fso.residue_integral,
+        fno.residue_integral,
+        fso.residue_integral / fno.residue_integral,
+        fso.cost(),
+        fso.cost_state,
+        fso.cost_control,
+        fno.cost(),
+        fno.cost_state,
+        fno.cost_control,
+        so.final_tracking_error,
+        no.final_tracking_error,
+        eso,
+        eno
+    );
+    assert!(fno.residue_integral * 10.0 <= fso.residue_integral);
+    // ‖z − ẑ‖ from 3.3 (π − 0 in x3e) to below 1e-4.
+    assert!(eso < 1e-4 && eno < 1e-4);
+    assert!(so.final_tracking_error < 1e-4 && no.final_tracking_error < 1e-4);
 }
 
 #[test]

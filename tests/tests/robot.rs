@@ -21,7 +21,11 @@ use controllers::robot::sim::{simulate, Actuators};
 use std::path::Path;
 
 fn scenario_text() -> String {
-    std::fs::read_to_string(root().join("scenarios/robot-state-feedback.toml")).unwrap()
+    scenario_file("robot-state-feedback")
+}
+
+fn scenario_file(name: &str) -> String {
+    std::fs::read_to_string(root().join(format!("scenarios/{name}.toml"))).unwrap()
 }
 
 fn run_bus(dir: &Path, text: &str) -> serde_json::Value {
@@ -59,10 +63,15 @@ fn metric(s: &serde_json::Value, name: &str) -> f64 {
 
 /// The kinematic simulation of the scenario's own controller parameters.
 fn sim(variant: &str, act: Actuators) -> (f64, f64, f64, f64) {
-    let v: toml::Table = toml::from_str(&scenario_text()).unwrap();
+    sim_of(&scenario_text(), variant, act)
+}
+
+fn sim_of(text: &str, variant: &str, act: Actuators) -> (f64, f64, f64, f64) {
+    let v: toml::Table = toml::from_str(text).unwrap();
     let mut p: RobotTrackingParams = v["controller"]["params"].clone().try_into().unwrap();
     p.variant = variant.into();
     p.shadow = false;
+    p.cycle_s = 1.0 / v["cycle_hz"].as_float().unwrap();
     let c = RobotTrackingController::new(&p).unwrap();
     let mut law = c.law().clone();
     let pose0: [f64; 4] = v["emulator"]["initial_pose"].clone().try_into().unwrap();
@@ -177,4 +186,60 @@ fn state_feedback_over_the_bus_matches_the_kinematic_simulation() {
         "shadow {shadow:.4e} vs ideal sim {:.4e}",
         ideal_sub.0
     );
+}
+
+/// Output feedback: both laws over the bus (only x_c, y_c used), observer
+/// converged, near-optimal residue ≥ 10× lower; against the kinematic
+/// simulation (same drive lag, no pose noise): residues within a factor 2
+/// (the 20 µm pose noise enters the innovation terms of (72)/(74)), costs
+/// within 10 %.
+#[test]
+fn output_feedback_over_the_bus_matches_the_kinematic_simulation() {
+    let d = tempfile::tempdir().unwrap();
+    let text = scenario_file("robot-output-feedback");
+    let near = run_bus(&d.path().join("near"), &text);
+    let sub_text = text.replace("variant = \"near_optimal\"", "variant = \"sub_optimal\"");
+    assert_ne!(sub_text, text);
+    let sub = run_bus(&d.path().join("sub"), &sub_text);
+    assert_eq!(near["pass"], true, "{}", near["metrics"]);
+    let bn = (
+        metric(&near, "residue_near_optimal"),
+        metric(&near, "cost_near_optimal"),
+    );
+    let bs = (
+        metric(&sub, "residue_sub_optimal"),
+        metric(&sub, "cost_sub_optimal"),
+    );
+    let sn = sim_of(&text, "near_optimal", lag());
+    let ss = sim_of(&text, "sub_optimal", lag());
+    eprintln!(
+        "output bus near: residue {:.4e} J {:.3}; sub: residue {:.4e} J {:.3}",
+        bn.0, bn.1, bs.0, bs.1
+    );
+    eprintln!("output sim near: residue {:.4e} J {:.3}; sub: residue {:.4e} J {:.3} (drive lag, no noise)", sn.0, sn.1, ss.0, ss.1);
+    eprintln!(
+        "observer error final: near {:.2e} sub {:.2e}; max cond(S_o) {:.2e}",
+        metric(&near, "observer_error_final"),
+        metric(&sub, "observer_error_final"),
+        near["metrics"]["observer_max_cond"]["value"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+    );
+    assert!(bn.0 * 10.0 <= bs.0, "near {:.3e} vs sub {:.3e}", bn.0, bs.0);
+    for (b, s, what) in [(bn, sn, "near"), (bs, ss, "sub")] {
+        assert!(
+            b.0 <= 2.0 * s.0 && b.0 >= 0.5 * s.0,
+            "{what}: residue bus {:.4e} vs sim {:.4e}",
+            b.0,
+            s.0
+        );
+        assert!(
+            (b.1 - s.1).abs() <= 0.1 * s.1,
+            "{what}: cost bus {:.3} vs sim {:.3}",
+            b.1,
+            s.1
+        );
+    }
+    assert!(metric(&near, "observer_error_final") < 2e-3);
+    assert!(metric(&sub, "observer_error_final") < 2e-3);
 }
