@@ -13,12 +13,14 @@
 //! - [`tracking`]: the law as it runs on a measured pose, with its figures.
 //! - [`controller`]: the bench controller `robot_tracking` (bus law + shadow).
 //! - [`observer`]: the observer (58) with the gain (66) of Lemma 5, kept well conditioned.
+//! - [`regulation`]: example 4 (dynamic u1 of (20), time transformation τ = 2√(t − t0 + 1) − 2).
 //! - [`sim`]: a pure kinematic simulation of a law (no bus).
 
 pub mod chained;
 pub mod controller;
 pub mod observer;
 pub mod reference;
+pub mod regulation;
 pub mod riccati;
 pub mod sim;
 pub mod state_feedback;
