@@ -131,6 +131,15 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             })?;
             Ok(Box::new(c))
         }
+        "robot_regulation" => {
+            let p: controllers::robot::regulation_controller::RobotRegulationParams =
+                parse_table(sc, "controller.params", &sc.scenario.controller.params)?;
+            let c = controllers::robot::regulation_controller::RobotRegulationController::new(&p)
+                .map_err(|e| {
+                    BenchError::Scenario(format!("{}: [controller.params]: {e}", sc.origin))
+                })?;
+            Ok(Box::new(c))
+        }
         "zero" => {
             if sc.has_device("mivida_pmas") {
                 mivida_pma_config(sc)?;
@@ -145,7 +154,7 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             Ok(Box::new(controllers::zero::ZeroController::new(names)))
         }
         other => Err(BenchError::Scenario(format!(
-            "{}: controller.kind: unknown controller '{other}' (known: fin_position, robot_tracking, zero)",
+            "{}: controller.kind: unknown controller '{other}' (known: fin_position, robot_tracking, robot_regulation, zero)",
             sc.origin
         ))),
     }

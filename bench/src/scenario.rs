@@ -27,6 +27,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         "robot-output-feedback",
         include_str!("../../scenarios/robot-output-feedback.toml"),
     ),
+    (
+        "robot-regulation",
+        include_str!("../../scenarios/robot-regulation.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.

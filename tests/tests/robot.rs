@@ -243,3 +243,70 @@ fn output_feedback_over_the_bus_matches_the_kinematic_simulation() {
     assert!(metric(&near, "observer_error_final") < 2e-3);
     assert!(metric(&sub, "observer_error_final") < 2e-3);
 }
+
+/// Regulation (example 4) over the bus from several initial postures: the
+/// chained state goes to the origin, [x2, x3, x4] to within 5e-2 and x1 as
+/// (t+1)^{−1/2}; |x1(200 s)| agrees with the pure kinematic simulation of
+/// the same law on chained form (1) within 15 % (measured: 0.4–9 %; the
+/// drives' 10 ms lag and the 16 ms before the τ-sweep is ready shift the
+/// phase of the slowly decaying x1 oscillation).
+#[test]
+fn regulation_over_the_bus_from_several_postures() {
+    use controllers::robot::chained::{chained_rhs, CarGeometry};
+    use controllers::robot::regulation::{RegulationLaw, RegulationParams};
+    let d = tempfile::tempdir().unwrap();
+    let text = scenario_file("robot-regulation");
+    let v: toml::Table = toml::from_str(&text).unwrap();
+    let c = &v["controller"]["params"];
+    let g = CarGeometry {
+        wheel_radius_m: c["wheel_radius_m"].as_float().unwrap(),
+        wheel_base_m: c["wheel_base_m"].as_float().unwrap(),
+    };
+    let params = RegulationParams {
+        omega_radps: c["omega_radps"].as_float().unwrap(),
+        c_u: c["c_u"].as_float().unwrap(),
+        q2: c["q2"].as_float().unwrap(),
+        r2: c["r2"].as_float().unwrap(),
+        horizon_s: c["horizon_s"].as_float().unwrap(),
+        dtau: c["dtau"].as_float().unwrap(),
+    };
+    let t_end = v["duration_s"].as_float().unwrap();
+    let default_pose = "initial_pose = [-2.0, -1.0, 1.2626272556789118, 0.0]";
+    assert!(text.contains(default_pose));
+    for (i, pose) in [
+        [-2.0, -1.0, 1.2626272556789118, 0.0],
+        [1.0, 2.0, 0.0, 0.0],
+        [0.5, -1.5, -0.6, 0.2],
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let t = text.replace(
+            default_pose,
+            &format!(
+                "initial_pose = [{}, {}, {}, {}]",
+                pose[0], pose[1], pose[2], pose[3]
+            ),
+        );
+        let s = run_bus(&d.path().join(format!("p{i}")), &t);
+        let (zs, x1) = (metric(&s, "final_zs_norm"), metric(&s, "final_x1"));
+        // The same law on (1), ideal, no bus.
+        let x0 = g.to_chained(pose);
+        let mut law = RegulationLaw::new(params, x0);
+        let mut x = x0;
+        let h = 1e-3;
+        for k in 0..(t_end / h).round() as usize {
+            let (u1, u2) = law.step(k as f64 * h, x);
+            let d = chained_rhs(x, u1, u2);
+            x = std::array::from_fn(|j| x[j] + h * d[j]);
+        }
+        let zs_sim = (x[1] * x[1] + x[2] * x[2] + x[3] * x[3]).sqrt();
+        eprintln!("posture {pose:?} (chained {x0:.3?}): bus |x1| {x1:.4} ‖z_s‖ {zs:.2e}; sim |x1| {:.4} ‖z_s‖ {zs_sim:.2e}", x[0].abs());
+        assert!(zs < 5e-2, "‖z_s‖ = {zs}");
+        assert!(
+            (x1 - x[0].abs()).abs() <= 0.15 * x[0].abs().max(0.05),
+            "|x1| bus {x1} vs sim {}",
+            x[0].abs()
+        );
+    }
+}

@@ -14,6 +14,7 @@
 //! - [`controller`]: the bench controller `robot_tracking` (bus law + shadow).
 //! - [`observer`]: the observer (58) with the gain (66) of Lemma 5, kept well conditioned.
 //! - [`regulation`]: example 4 (dynamic u1 of (20), time transformation τ = 2√(t − t0 + 1) − 2).
+//! - [`regulation_controller`]: the bench controller `robot_regulation`.
 //! - [`sim`]: a pure kinematic simulation of a law (no bus).
 
 pub mod chained;
@@ -21,6 +22,7 @@ pub mod controller;
 pub mod observer;
 pub mod reference;
 pub mod regulation;
+pub mod regulation_controller;
 pub mod riccati;
 pub mod sim;
 pub mod state_feedback;

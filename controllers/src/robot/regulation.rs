@@ -44,34 +44,88 @@ pub struct RegulationParams {
     pub dtau: f64,
 }
 
-/// The law, designed at t0 = 0 for x(t0).
+/// The law. Its Riccati grid is allocated by [`RegulationLaw::allocate`]
+/// and filled, once x(t0) is known, by a backward sweep that can be spread
+/// over cycles ([`RegulationLaw::sweep`]) so that no cycle allocates or
+/// overruns; u2 = 0 until the sweep is done.
 #[derive(Debug, Clone)]
 pub struct RegulationLaw {
     p: RegulationParams,
     a: f64,
     b: f64,
     u1: f64,
+    t0_s: Option<f64>,
     t_last_s: f64,
     grid: Vec<Matrix3<f64>>,
+    h_tau: f64,
+    tau_f: f64,
+    /// Next grid index the sweep fills (counts down; 0 filled = done).
+    next: usize,
+    done: bool,
 }
 
 impl RegulationLaw {
-    /// u1'(τ) of example 4 at t (closed form from x1(t0), u1(t0)).
+    /// u1'(τ) of example 4 at t' = t − t0 (closed form from x1(t0), u1(t0)).
     fn u1_prime(a: f64, b: f64, omega: f64, t: f64) -> f64 {
         let s = t + 1.0;
         let (sn, cs) = (omega * t).sin_cos();
         -(a * cs + b * sn) / (2.0 * s) + omega * (-a * sn + b * cs)
     }
 
-    /// Designs the law for x(t0 = 0) = `x0` (allocates: the Riccati grid).
-    pub fn new(p: RegulationParams, x0: Chained) -> Self {
-        let norm = x0.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let u10 = p.c_u * norm;
-        let a = x0[0];
-        let b = (u10 + 0.5 * x0[0]) / p.omega_radps;
+    /// Allocates the grid for `p` (no design yet).
+    pub fn allocate(p: RegulationParams) -> Self {
         let tau_f = 2.0 * (p.horizon_s + 1.0).sqrt() - 2.0;
-        let n = (tau_f / p.dtau).ceil() as usize;
-        let h = tau_f / n as f64;
+        let n = ((tau_f / p.dtau).ceil() as usize).max(1);
+        RegulationLaw {
+            p,
+            a: 0.0,
+            b: 0.0,
+            u1: 0.0,
+            t0_s: None,
+            t_last_s: 0.0,
+            grid: vec![Matrix3::identity(); n + 1],
+            h_tau: tau_f / n as f64,
+            tau_f,
+            next: n,
+            done: false,
+        }
+    }
+
+    /// Designs the law for x(t0 = 0) = `x0` at once (kinematic simulation).
+    pub fn new(p: RegulationParams, x0: Chained) -> Self {
+        let mut law = Self::allocate(p);
+        law.begin(0.0, x0);
+        law.sweep(usize::MAX);
+        law
+    }
+
+    /// Back to "not started" (the grid is kept, to be refilled).
+    pub fn reset(&mut self) {
+        self.t0_s = None;
+        self.done = false;
+        self.next = self.grid.len() - 1;
+        self.u1 = 0.0;
+    }
+
+    /// Starts at t0 with x(t0): u1(t0) = c_u ‖x(t0)‖, and the closed-form
+    /// constants of u1'(τ); the sweep restarts from P(τ_f) = I.
+    pub fn begin(&mut self, t0_s: f64, x0: Chained) {
+        let norm = x0.iter().map(|v| v * v).sum::<f64>().sqrt();
+        self.u1 = self.p.c_u * norm;
+        self.a = x0[0];
+        self.b = (self.u1 + 0.5 * x0[0]) / self.p.omega_radps;
+        self.t0_s = Some(t0_s);
+        self.t_last_s = t0_s;
+        let n = self.grid.len() - 1;
+        self.grid[n] = Matrix3::identity();
+        self.next = n;
+        self.done = false;
+    }
+
+    /// Up to `max_steps` RK4 steps of the backward sweep of (28) in τ.
+    pub fn sweep(&mut self, max_steps: usize) {
+        let (a, b, p) = (self.a, self.b, self.p);
+        let h = self.h_tau;
         let t_of = |tau: f64| (0.5 * (tau + 2.0)).powi(2) - 1.0;
         let f = |pm: &Matrix3<f64>, tau: f64| {
             riccati_rhs(
@@ -81,54 +135,58 @@ impl RegulationLaw {
                 p.r2,
             )
         };
-        let mut grid = vec![Matrix3::zeros(); n + 1];
-        let mut pm = Matrix3::identity();
-        grid[n] = pm;
-        for k in (0..n).rev() {
+        let mut steps = 0;
+        while !self.done && steps < max_steps {
+            let k = self.next - 1;
+            let pm = self.grid[k + 1];
             let tau = (k + 1) as f64 * h;
             let k1 = f(&pm, tau);
             let k2 = f(&(pm - k1 * (h / 2.0)), tau - h / 2.0);
             let k3 = f(&(pm - k2 * (h / 2.0)), tau - h / 2.0);
             let k4 = f(&(pm - k3 * h), tau - h);
-            pm -= (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
-            pm = (pm + pm.transpose()) * 0.5;
-            grid[k] = pm;
+            let q = pm - (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+            self.grid[k] = (q + q.transpose()) * 0.5;
+            self.next = k;
+            self.done = k == 0;
+            steps += 1;
         }
-        RegulationLaw {
-            p,
-            a,
-            b,
-            u1: u10,
-            t_last_s: 0.0,
-            grid,
-        }
+    }
+
+    /// The sweep has filled the grid.
+    pub fn ready(&self) -> bool {
+        self.done
     }
 
     /// P(τ) by linear interpolation on the grid (held beyond the horizon).
     fn p_at(&self, tau: f64) -> Matrix3<f64> {
         let n = self.grid.len() - 1;
-        let tau_f = 2.0 * (self.p.horizon_s + 1.0).sqrt() - 2.0;
-        let x = (tau / tau_f * n as f64).clamp(0.0, n as f64);
+        let x = (tau / self.tau_f * n as f64).clamp(0.0, n as f64);
         let k = (x as usize).min(n - 1);
         let s = x - k as f64;
         self.grid[k] * (1.0 - s) + self.grid[k + 1] * s
     }
 
     /// One cycle at t with measured chained x: (u1, u2). u1 is the state of
-    /// (20), advanced here from the last call with the measured x1.
+    /// (20), advanced here from the last call with the measured x1; u2 = 0
+    /// until the sweep is done. Call [`RegulationLaw::begin`] first.
     pub fn step(&mut self, t_s: f64, x: Chained) -> (f64, f64) {
+        let Some(t0) = self.t0_s else {
+            return (0.0, 0.0);
+        };
         let h = t_s - self.t_last_s;
         if h > 0.0 {
-            // (20) over [t_last, t] with x1 measured at t (exact for the linear
-            // u1-part: an integrating factor; the x1 term held).
-            let s0 = self.t_last_s + 1.0;
-            let s1 = t_s + 1.0;
+            // d(s u1)/dt = −s g x1 with s = t − t0 + 1, g = ω² − 1/(4 s²):
+            // trapezoid in s, x1 held at its value measured now.
+            let s0 = self.t_last_s - t0 + 1.0;
+            let s1 = t_s - t0 + 1.0;
             let g = self.p.omega_radps.powi(2) - 1.0 / (4.0 * s1 * s1);
-            // d(s u1)/dt = −s g x1  ⇒  s1 u1(t) = s0 u1(t_last) − ∫ s g x1.
             self.u1 = (s0 * self.u1 - 0.5 * (s0 + s1) * g * x[0] * h) / s1;
             self.t_last_s = t_s;
         }
-        let s = t_s + 1.0;
+        if !self.done {
+            return (self.u1, 0.0);
+        }
+        let s = t_s - t0 + 1.0;
         let tau = 2.0 * s.sqrt() - 2.0;
         let pm = self.p_at(tau);
         let z = Vector3::new(x[1], x[2], x[3]);
@@ -136,7 +194,7 @@ impl RegulationLaw {
         (self.u1, u2p / s.sqrt())
     }
 
-    /// x1 predicted by the closed form of example 4.
+    /// x1 predicted by the closed form of example 4 at t (t0 = 0).
     pub fn x1_closed_form(&self, t_s: f64) -> f64 {
         let (sn, cs) = (self.p.omega_radps * t_s).sin_cos();
         (self.a * cs + self.b * sn) / (t_s + 1.0).sqrt()
