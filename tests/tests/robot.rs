@@ -247,9 +247,10 @@ fn output_feedback_over_the_bus_matches_the_kinematic_simulation() {
 /// Regulation (example 4) over the bus from several initial postures: the
 /// chained state goes to the origin, [x2, x3, x4] to within 5e-2 and x1 as
 /// (t+1)^{−1/2}; |x1(200 s)| agrees with the pure kinematic simulation of
-/// the same law on chained form (1) within 15 % (measured: 0.4–9 %; the
-/// drives' 10 ms lag and the 16 ms before the τ-sweep is ready shift the
-/// phase of the slowly decaying x1 oscillation).
+/// the same law on chained form (1) within 15 % (measured: 0.4–11 %; from
+/// (−2, −1, π, 0) u1(t0) = c_u‖x(t0)‖ = 3.9 needs ω_c1 = 129 rad/s at
+/// θ_c = 72°, beyond the drive's 60 rad/s limit, and the drives' 10 ms lag
+/// and the 0.16 s before the τ-sweep is ready shift the slowly decaying x1).
 #[test]
 fn regulation_over_the_bus_from_several_postures() {
     use controllers::robot::chained::{chained_rhs, CarGeometry};
