@@ -35,7 +35,7 @@ fn tracking(feedback: &str) -> RobotTrackingParams {
         shadow: true,
         wheel_radius_m: 0.1,
         wheel_base_m: 0.5,
-        a0: 0.3183,
+        a0: controllers::robot::reference::SinusoidalReference::paper().a0,
         a1: 1.0,
         b0: 0.0,
         b1: 0.0,
