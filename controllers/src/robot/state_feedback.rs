@@ -194,7 +194,7 @@ mod tests {
         ((*s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 
-    /// (54): at any state the near-optimal residue is ≤ the sub-optimal one,
+    /// (54) and (76): at any state the near-optimal residue is ≤ the sub-optimal one,
     /// with random positive definite P2 and random states, and strictly lower
     /// where the projection of Y_s on P2 B2 is non-zero.
     #[test]
@@ -220,6 +220,11 @@ mod tests {
                 no.residue,
                 so.residue
             );
+            // (76): the same with the observer terms of (72) in Y_o.
+            let extra = Vector3::new(lcg(&mut s), lcg(&mut s), lcg(&mut s));
+            let so_o = evaluate(Variant::SubOptimal, &w, &p2, xe, u2d, extra);
+            let no_o = evaluate(Variant::NearOptimal, &w, &p2, xe, u2d, extra);
+            assert!(no_o.residue <= so_o.residue * (1.0 + 1e-12) + 1e-300);
             if no.residue < so.residue * (1.0 - 1e-6) {
                 strictly += 1;
             }
