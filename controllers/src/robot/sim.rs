@@ -30,6 +30,8 @@ pub enum Actuators {
 pub struct SimResult {
     /// Samples (t, ‖x_e‖, residue) every `log_every` steps.
     pub log: Vec<(f64, f64, f64)>,
+    /// Samples (t, pose, x_d) every `log_every` steps.
+    pub path: Vec<(f64, [f64; 4], [f64; 4])>,
     /// Final ‖x_e‖.
     pub final_tracking_error: f64,
     /// Final pose.
@@ -60,6 +62,7 @@ pub fn simulate(
     let mut pose = pose0;
     let (mut w1, mut w2) = (0.0, 0.0);
     let mut log = Vec::with_capacity(n / log_every.max(1) + 1);
+    let mut path = Vec::with_capacity(n / log_every.max(1) + 1);
     for k in 0..=n {
         let t = k as f64 * dt_s;
         let (c1, c2) = law.step(t, pose);
@@ -67,6 +70,7 @@ pub fn simulate(
             let xe = law.tracking_error();
             let r = law.last_feedback().map_or(0.0, |f| f.residue);
             log.push((t, xe.iter().map(|v| v * v).sum::<f64>().sqrt(), r));
+            path.push((t, pose, law.reference_state()));
         }
         if k == n {
             break;
@@ -94,6 +98,7 @@ pub fn simulate(
     let xe = law.tracking_error();
     SimResult {
         log,
+        path,
         final_tracking_error: xe.iter().map(|v| v * v).sum::<f64>().sqrt(),
         final_pose: pose,
     }
