@@ -269,3 +269,93 @@ impl DeviceDriver for RobotPoseDriver {
     fn encode_commands(&mut self, _commands: &[f64], _out: &mut Outbox) {}
     fn safe_commands(&self, _commands: &mut [f64]) {}
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::devices::slot_index;
+    use crate::frame::{CanFrame, TimestampSource};
+
+    fn rx(frame: CanFrame) -> RxFrame {
+        RxFrame {
+            frame,
+            mono_ns: 0,
+            wall_ns: 0,
+            source: TimestampSource::Virtual,
+        }
+    }
+
+    #[test]
+    fn pose_is_fresh_only_with_both_frames_and_fills_its_slots() {
+        let mut d = RobotPoseDriver::new("pose");
+        let names = d.state_names();
+        let mut state = vec![f64::NAN; names.len()];
+        d.begin_cycle();
+        let xy = RobotPoseXy {
+            pose_valid: true,
+            pose_x_m: -2.0,
+            pose_y_m: 1.25,
+        };
+        assert_eq!(d.on_frame(&rx(xy.encode(0)), &mut state), Ok(RxOutcome::Ok));
+        assert!(!d.cycle_complete());
+        let ang = RobotPoseAng {
+            pose_theta_rad: 1.2626,
+            pose_steer_rad: -0.3,
+        };
+        assert_eq!(
+            d.on_frame(&rx(ang.encode(0)), &mut state),
+            Ok(RxOutcome::Ok)
+        );
+        assert!(d.cycle_complete());
+        let get = |n: &str| slot_index(names, n).map(|i| state[i]).unwrap();
+        assert!((get("pose_x_m") + 2.0).abs() <= 1e-5 && (get("pose_y_m") - 1.25).abs() <= 1e-5);
+        assert!(
+            (get("pose_theta_rad") - 1.2626).abs() <= 1e-6
+                && (get("pose_steer_rad") + 0.3).abs() <= 5e-5
+        );
+        assert_eq!(get("pose_valid"), 1.0);
+        assert!(d.end_rx().fresh);
+        // Next cycle, only XY (repeated counter): not fresh, repeat counted.
+        d.begin_cycle();
+        assert_eq!(
+            d.on_frame(&rx(xy.encode(0)), &mut state),
+            Ok(RxOutcome::Repeated)
+        );
+        let h = d.end_rx();
+        assert!(!h.fresh && h.repeated_frames == 1 && h.stale_cycles == 1);
+        // A corrupted frame is refused and counted.
+        let mut bad = ang.encode(1);
+        bad.data_mut()[4] ^= 0x01;
+        assert!(d.on_frame(&rx(bad), &mut state).is_err());
+        assert_eq!(d.end_rx().crc_errors, 1);
+    }
+
+    #[test]
+    fn drive_and_steer_commands_round_trip_and_nan_is_safe() {
+        let mut d = RobotDriveDriver::new("drive");
+        let mut out = Outbox::new();
+        d.encode_commands(&[12.5, 1.0], &mut out);
+        d.encode_commands(&[f64::NAN, 1.0], &mut out);
+        let (c0, k0) = RobotDriveCmd::decode(&out.frames()[0]).unwrap();
+        let (c1, k1) = RobotDriveCmd::decode(&out.frames()[1]).unwrap();
+        assert!(c0.drive_enable && (c0.wheel_rate_cmd_radps - 12.5).abs() <= 0.002);
+        assert!(!c1.drive_enable && c1.wheel_rate_cmd_radps == 0.0);
+        assert_eq!((k0, k1), (0, 1));
+        let mut s = RobotSteerDriver::new("steer");
+        let mut out = Outbox::new();
+        s.encode_commands(&[-0.75], &mut out);
+        let (c, _) = RobotSteerCmd::decode(&out.frames()[0]).unwrap();
+        // A missing enable slot reads as off.
+        assert!(!c.steer_enable && (c.steer_rate_cmd_radps + 0.75).abs() <= 5e-4);
+        let mut state = vec![f64::NAN; 4];
+        let fb = RobotSteerFb {
+            steer_safe_state: true,
+            steer_at_limit: false,
+            steer_counts: -1234.0,
+            steer_rate_radps: 0.5,
+        };
+        assert_eq!(s.on_frame(&rx(fb.encode(3)), &mut state), Ok(RxOutcome::Ok));
+        assert_eq!(state[0], -1234.0);
+        assert_eq!(state[2], 1.0);
+    }
+}
