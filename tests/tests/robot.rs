@@ -311,3 +311,58 @@ fn regulation_over_the_bus_from_several_postures() {
         );
     }
 }
+
+/// Bad robot parameters are refused before the run, naming the field.
+#[test]
+fn bad_robot_parameters_name_the_field() {
+    let d = tempfile::tempdir().unwrap();
+    let text = scenario_text();
+    for (i, (from, to, want)) in [
+        ("r2 = 20.0", "r2 = -1.0", "r2"),
+        (
+            "variant = \"near_optimal\"",
+            "variant = \"best\"",
+            "variant",
+        ),
+        (
+            "steer_limit_rad = 1.4",
+            "steer_limit_rad = 1.6",
+            "steer_limit_rad",
+        ),
+        (
+            "tau_s = 0.01                         # wheel",
+            "tau_s = 0.0 # wheel",
+            "drive.tau_s",
+        ),
+        (
+            "wheel_base_m = 0.5\nsteer_limit",
+            "wheel_base_m = -0.5\nsteer_limit",
+            "wheel_base_m",
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        assert!(text.contains(from), "{from}");
+        let dir = d.path().join(format!("bad{i}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("scenario.toml");
+        std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+        let o = bench(&[
+            "run",
+            path.to_str().unwrap(),
+            "--bus",
+            "sim",
+            "--sim-time",
+            "--quiet",
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ]);
+        let msg = text_of(&o);
+        assert!(!o.status.success(), "{to}: accepted");
+        assert!(
+            msg.contains(want),
+            "{to}: message does not name {want}: {msg}"
+        );
+    }
+}
