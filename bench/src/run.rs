@@ -455,8 +455,11 @@ async fn run_inner(
         ],
         ..RecorderConfig::new(mcap_path.clone())
     })?;
-    let ctrl_rec = builder.producer();
-    let emu_rec = builder.producer();
+    let mut ctrl_rec = builder.producer();
+    let mut emu_rec = builder.producer();
+    // Virtual time: the record is complete, the writer sets the pace.
+    ctrl_rec.set_lossless(virtual_time);
+    emu_rec.set_lossless(virtual_time);
     let recorder = builder.start()?;
 
     let stop = Arc::new(AtomicBool::new(false));

@@ -418,21 +418,50 @@ pub struct RecordProducer {
     ring: rtrb::Producer<RecordItem>,
     dropped: u64,
     shared_dropped: Arc<AtomicU64>,
+    /// Wait for the writer instead of dropping (virtual time only).
+    lossless: bool,
 }
 
 impl RecordProducer {
     /// Queues an item for the writer. Never blocks, allocates or does I/O.
     /// Returns `false` (and counts a drop) when the ring is full.
+    /// In [`lossless`](Self::set_lossless) mode it waits for the writer instead
+    /// (up to 10 s, then it counts the drop).
     #[inline]
     pub fn push(&mut self, item: RecordItem) -> bool {
         match self.ring.push(item) {
             Ok(()) => true,
-            Err(_) => {
-                self.dropped += 1;
-                self.shared_dropped.store(self.dropped, Ordering::Relaxed);
-                false
+            Err(rtrb::PushError::Full(item)) if self.lossless => self.push_waiting(item),
+            Err(_) => self.count_drop(),
+        }
+    }
+
+    #[cold]
+    fn push_waiting(&mut self, mut item: RecordItem) -> bool {
+        let give_up = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        loop {
+            std::thread::yield_now();
+            match self.ring.push(item) {
+                Ok(()) => return true,
+                Err(rtrb::PushError::Full(back)) => item = back,
+            }
+            if std::time::Instant::now() > give_up {
+                return self.count_drop();
             }
         }
+    }
+
+    fn count_drop(&mut self) -> bool {
+        self.dropped += 1;
+        self.shared_dropped.store(self.dropped, Ordering::Relaxed);
+        false
+    }
+
+    /// Virtual time: nothing is paced by the wall clock, so a full ring makes
+    /// the producer wait for the writer rather than lose the record. Never on a
+    /// real-time run (there the ring never blocks, drops are counted).
+    pub fn set_lossless(&mut self, lossless: bool) {
+        self.lossless = lossless;
     }
 
     /// Items this producer dropped on a full ring.
@@ -471,6 +500,7 @@ fn make_producer(
             ring: p,
             dropped: 0,
             shared_dropped: shared,
+            lossless: false,
         },
         c,
     )
