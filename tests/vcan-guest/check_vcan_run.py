@@ -37,7 +37,22 @@ from pathlib import Path
 
 # DBC IDs (protocol/hilbench.dbc) and where their E2E counters sit.
 SYNC_ID = 0x080
-E2E_IDS = {0x181: "FIN_FB", 0x182: "ACCEL", 0x201: "FIN_CMD"}
+def e2e_ids_from_dbc(path: Path) -> dict:
+    """Every E2E-protected message of the protocol DBC (`<MSG>_CRC` and `<MSG>_Counter`): {id: name}."""
+    sigs, cur = {}, None
+    for line in path.read_text().splitlines():
+        m = re.match(r"^BO_ (\d+) (\w+):", line)
+        if m:
+            cur = (int(m.group(1)), m.group(2))
+            sigs[cur] = set()
+            continue
+        m = re.match(r"^\s*SG_ (\w+)", line)
+        if cur and m:
+            sigs[cur].add(m.group(1))
+    return {i: n for (i, n), s in sigs.items() if f"{n}_CRC" in s and f"{n}_Counter" in s}
+
+
+E2E_IDS = e2e_ids_from_dbc(Path(__file__).resolve().parents[2] / "protocol" / "hilbench.dbc")
 COUNTER_MOD = 16  # 4-bit counter at bit 8: byte 1, low nibble
 
 # Tolerances against the simulated-bus reference, per metric name prefix.
@@ -319,18 +334,24 @@ def main(argv=None) -> int:
 
     # ---------------------------------------------------------------- 3. E2E counters
     if cd:
+        checked = 0
         for can_id, name in E2E_IDS.items():
             # In kernel-timestamp order, as the frame comparison above uses.
             ctr = [int(k[4][2:4], 16) & 0x0F for _, k in sorted(cd, key=lambda x: x[0])
                    if k[0] == can_id and not k[1] and len(k[4]) >= 4]
+            if not ctr:
+                continue  # not a message of this scenario
+            checked += 1
             gaps, first = 0, None
             for i in range(1, len(ctr)):
                 if ctr[i] != (ctr[i - 1] + 1) % COUNTER_MOD:
                     gaps += 1
                     if first is None:
                         first = f"frame {i}: {ctr[i - 1]} -> {ctr[i]}"
-            rep.add(f"E2E {name} (0x{can_id:03X})", bool(ctr) and gaps == 0,
+            rep.add(f"E2E {name} (0x{can_id:03X})", gaps == 0,
                     f"{len(ctr)} frames, {gaps} counter gaps" + (f", first at {first}" if first else ""))
+        if checked == 0:
+            rep.add("E2E counters", False, "no E2E-protected message in the capture")
 
     if mc:
         # The same counters as the controller recorded them (informational: tells
@@ -338,6 +359,8 @@ def main(argv=None) -> int:
         for can_id, name in E2E_IDS.items():
             ctr = [int(f[2][4][2:4], 16) & 0x0F for f in sorted(mc, key=lambda f: f[0])
                    if f[2][0] == can_id and len(f[2][4]) >= 4]
+            if not ctr:
+                continue
             gaps = sum(1 for i in range(1, len(ctr)) if ctr[i] != (ctr[i - 1] + 1) % COUNTER_MOD)
             rep.add(f"E2E {name} in ctrl/run.mcap", None, f"{len(ctr)} frames, {gaps} counter gaps (not gated)")
 

@@ -111,6 +111,9 @@ step "vcan smoke ok ($n_vcan/1000)"
 "$IP" link add vxcan0 type vxcan peer name vxcan1 netns "$NS_EMU" || fail "ip link add vxcan"
 "$IP" link set vxcan0 netns "$NS_CTRL" || fail "move vxcan0 to $NS_CTRL"
 for ns in "$NS_CTRL" "$NS_EMU"; do "$IP" -n "$ns" link set lo up; done
+# CAN FD MTU (72): scenarios with bus.fd = true send FD frames; classic frames pass too.
+"$IP" -n "$NS_CTRL" link set vxcan0 mtu 72 || fail "vxcan0 mtu 72"
+"$IP" -n "$NS_EMU" link set vxcan1 mtu 72 || fail "vxcan1 mtu 72"
 "$IP" -n "$NS_CTRL" link set vxcan0 up || fail "vxcan0 up"
 "$IP" -n "$NS_EMU" link set vxcan1 up || fail "vxcan1 up"
 "$IP" -n "$NS_CTRL" -d link show vxcan0 | head -n 3
