@@ -12,8 +12,9 @@
 #         FUZZ_RSS_MB    memory limit, MB (default 2048)
 #         OUT            where logs and fuzz-summary.json go (default out/fuzz)
 #
-# Setup on a fresh machine: a nightly toolchain (rustup toolchain install nightly --profile
-# minimal) and cargo-fuzz (cargo install cargo-fuzz --locked) are installed when missing.
+# Setup on a fresh machine: cargo-fuzz (cargo install cargo-fuzz --locked) is installed when
+# missing; the toolchain is nightly when installed, else the default one with RUSTC_BOOTSTRAP=1
+# (FUZZ_TOOLCHAIN=stable forces that).
 # Built with `-s none` (no sanitizer: the parsers under test contain no `unsafe`; libFuzzer
 # still catches panics, hangs and RSS growth) and with debug assertions and overflow checks on
 # for the hilbench crates (fuzz/Cargo.toml profile overrides).
@@ -45,11 +46,15 @@ max_len() {
 }
 
 # ---- toolchain ---------------------------------------------------------------------------------
+# cargo-fuzz needs nightly-only flags (-Z sanitizer, -C passes for coverage). A nightly toolchain
+# is used when one is installed; otherwise the default (stable) one with RUSTC_BOOTSTRAP=1, which
+# lets stable rustc accept them: these machines have one toolchain and cannot fetch another.
 command -v cargo >/dev/null || die "cargo not found (install rustup: https://rustup.rs)"
-if ! cargo +nightly --version >/dev/null 2>&1; then
-    command -v rustup >/dev/null || die "no nightly toolchain and no rustup to install one"
-    say "installing the nightly toolchain (rustup toolchain install nightly --profile minimal)"
-    rustup toolchain install nightly --profile minimal >/dev/null || die "rustup toolchain install nightly"
+if cargo +nightly --version >/dev/null 2>&1 && [[ "${FUZZ_TOOLCHAIN:-}" != stable ]]; then
+    FUZZ_CARGO=(cargo +nightly)
+else
+    export RUSTC_BOOTSTRAP=1
+    FUZZ_CARGO=(cargo)
 fi
 if ! cargo fuzz --version >/dev/null 2>&1; then
     say "installing cargo-fuzz (cargo install cargo-fuzz --locked)"
@@ -58,8 +63,8 @@ fi
 
 mkdir -p "$OUT" || die "mkdir $OUT"
 OUT="$(cd "$OUT" && pwd)"
-say "cargo +nightly fuzz build -s none -O (${TARGETS[*]})"
-( cd fuzz && cargo +nightly fuzz build -s none -O ) >"$OUT/build.log" 2>&1 \
+say "${FUZZ_CARGO[*]} fuzz build -s none -O (${TARGETS[*]})${RUSTC_BOOTSTRAP:+, RUSTC_BOOTSTRAP=1}"
+( cd fuzz && "${FUZZ_CARGO[@]}" fuzz build -s none -O ) >"$OUT/build.log" 2>&1 \
     || { tail -30 "$OUT/build.log" >&2; die "cargo fuzz build (log: $OUT/build.log)"; }
 BIN_DIR="$ROOT/fuzz/target/x86_64-unknown-linux-gnu/release"
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every test hilbench has: format and lint gates, the workspace's unit and
 # whole-bench tests (python-can, cantools and the python mcap reader as outside
-# peers), and the kernel-vcan test inside a qemu guest.
+# peers), short fuzz runs of every parser, and the kernel-vcan test inside a qemu guest.
 # Installs what it needs first (scripts/setup.sh). Takes ~15-25 min on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,6 +17,8 @@ step "cargo test (workspace, release: the whole-bench tests time real 1 kHz runs
 # One test at a time: whole-bench tests run real 1 kHz processes, and the
 # transports' timing tests measure wall-clock latency, on the 2 cores.
 cargo test --release --workspace -q -- --test-threads=1
+step "short fuzz runs (cargo-fuzz, 20 s per target; docs/security.md)"
+FUZZ_SECONDS="${FUZZ_SECONDS:-20}" FUZZ_TOOLCHAIN=stable scripts/fuzz-short.sh
 step "kernel vcan in a qemu guest"
 tests/vcan-guest/run.sh
 step "all tests passed"
