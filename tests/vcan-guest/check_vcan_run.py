@@ -160,11 +160,18 @@ def metric_value(m):
     return m if isinstance(m, (int, float)) else None
 
 
+# Any other control metric (the flights' and the robot's `kind = "controller"`
+# figures, counts): +-30 %, floor 1e-9.
+DEFAULT_TOLERANCE = (0.30, 1e-9, "")
+
+
 def tolerance_for(name: str):
+    if any(t in name for t in TIMING_METRICS):
+        return None
     for prefix, tol in TOLERANCES.items():
         if name.startswith(prefix):
             return tol
-    return None
+    return DEFAULT_TOLERANCE
 
 
 class Report:
@@ -376,6 +383,10 @@ def main(argv=None) -> int:
                 rep.add(f"metric {name}", None, f"vcan {x}  sim {r}  (timing: not gated)")
                 continue
             rel, absf, unit = tol
+            if x is None and r is None:
+                # e.g. a window past this run's length (the guest flies D s of it).
+                rep.add(f"metric {name}", None, "not computed in this run's length, on either bus")
+                continue
             if x is None or r is None:
                 rep.add(f"metric {name}", False, f"vcan {x}  sim {r}: missing value")
                 continue
