@@ -8,8 +8,11 @@ use controllers::fin_position::{FinPositionController, FinPositionParams};
 use controllers::reference::Profile;
 use controllers::Controller;
 use drivers::devices::mivida::{MividaAccelDriver, MividaPmaConfig, MividaPmaDriver};
-use drivers::devices::{AccelerometerDriver, DeviceDriver, FinServoDriver};
+use drivers::devices::{
+    AccelerometerDriver, DeviceDriver, FinServoDriver, MissileAirDataDriver, MissileImuDriver,
+};
 use plant_emulators::fin_rig::{FinRig, FinRigConfig, FinRigParams};
+use plant_emulators::missile::{MissileConfig, MissileParams, MissileWorld};
 use plant_emulators::mivida::{MividaConfig, MividaParams, MividaPlatform};
 use serde::de::DeserializeOwned;
 
@@ -32,6 +35,8 @@ pub fn drivers(sc: &LoadedScenario) -> Vec<Box<dyn DeviceDriver>> {
             "fin_servo" => v.push(Box::new(FinServoDriver::new(&d.name))),
             "accelerometer" => v.push(Box::new(AccelerometerDriver::new(&d.name))),
             "mivida_accel" => v.push(Box::new(MividaAccelDriver::new(&d.name))),
+            "missile_imu" => v.push(Box::new(MissileImuDriver::new(&d.name))),
+            "missile_air_data" => v.push(Box::new(MissileAirDataDriver::new(&d.name))),
             // A bad geometry is reported by `controller` and `emulator` (mivida_pma_config).
             "mivida_pmas" => {
                 if let Ok(d) = mivida_pma_config(sc).and_then(|cfg| {
@@ -57,6 +62,12 @@ pub fn dbc_senders(sc: &LoadedScenario) -> Vec<&'static str> {
     }
     if sc.has_device("mivida_accel") {
         s.push("MividaAccel");
+    }
+    if sc.has_device("missile_imu") {
+        s.push("MissileImu");
+    }
+    if sc.has_device("missile_air_data") {
+        s.push("MissileAirData");
     }
     if sc.has_device("mivida_pmas") {
         s.extend([
@@ -138,6 +149,9 @@ pub fn emulator(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchE
     if sc.has_device("mivida_pmas") || sc.has_device("mivida_accel") {
         return mivida_platform(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
     }
+    if sc.has_device("missile_imu") || sc.has_device("missile_air_data") {
+        return missile_world(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
+    }
     fin_rig(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>))
 }
 
@@ -160,6 +174,28 @@ pub fn mivida_platform(sc: &LoadedScenario) -> Result<Option<MividaPlatform>, Be
     MividaPlatform::new(cfg)
         .map(Some)
         .map_err(|e| mivida_err(sc, e))
+}
+
+/// The autopilot experiments' world (fin servo, airframe, inertial unit, air data).
+pub fn missile_world(sc: &LoadedScenario) -> Result<Option<MissileWorld>, BenchError> {
+    let emulate_servo = sc.is_emulated("fin_servo");
+    let emulate_imu = sc.is_emulated("missile_imu");
+    let emulate_air_data = sc.is_emulated("missile_air_data");
+    if !emulate_servo && !emulate_imu && !emulate_air_data {
+        return Ok(None);
+    }
+    let params: MissileParams = parse_table(sc, "emulator", &sc.scenario.emulator)?;
+    let cfg = MissileConfig {
+        params,
+        emulate_servo,
+        emulate_imu,
+        emulate_air_data,
+        cycle_s: 1.0 / sc.scenario.cycle_hz,
+        seed: sc.scenario.seed,
+    };
+    MissileWorld::new(cfg)
+        .map(Some)
+        .map_err(|e| BenchError::Scenario(format!("{}: [emulator]: {e}", sc.origin)))
 }
 
 /// The fin-servo experiment's rig (fin servo and accelerometer on one fin).

@@ -880,3 +880,27 @@ impl Emulator for plant_emulators::mivida::MividaPlatform {
         ]
     }
 }
+
+impl EmulatorEvents for plant_emulators::missile::MissileWorld {
+    fn drain_events(&mut self, push: &mut dyn FnMut(u64, EventKind, u32, f64)) {
+        drain_rig_events(|| self.events().pop(), push)
+    }
+}
+
+impl Emulator for plant_emulators::missile::MissileWorld {
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        let st = self.stats();
+        vec![
+            ("commands_ok", st.rig.commands_ok),
+            ("crc_errors", st.rig.crc_errors),
+            ("counter_errors", st.rig.counter_errors),
+            ("malformed_frames", st.rig.malformed_frames),
+            ("watchdog_trips", st.rig.watchdog_trips),
+            ("syncs", st.rig.syncs),
+            ("imu_sent", st.imu_sent),
+            ("air_data_sent", st.air_data_sent),
+            ("imu_saturated", st.imu_saturated),
+            ("airframe_departed", st.departed),
+        ]
+    }
+}

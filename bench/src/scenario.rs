@@ -19,6 +19,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         include_str!("../../scenarios/fin-servo-faults.toml"),
     ),
     ("mivida", include_str!("../../scenarios/mivida.toml")),
+    (
+        "autopilot-open-loop",
+        include_str!("../../scenarios/autopilot-open-loop.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.
@@ -287,7 +291,15 @@ pub fn parse(text: &str, file: &str) -> Result<LoadedScenario, ScenarioError> {
     for (i, d) in scenario.devices.iter().enumerate() {
         // mivida_accel: the MIVIDA payload accelerometer node; mivida_pmas: the
         // platform's six PMA nodes as one device (their currents share frames).
-        const KINDS: &[&str] = &["fin_servo", "accelerometer", "mivida_accel", "mivida_pmas"];
+        // missile_imu / missile_air_data: the autopilot's inertial unit and air-data nodes.
+        const KINDS: &[&str] = &[
+            "fin_servo",
+            "accelerometer",
+            "mivida_accel",
+            "mivida_pmas",
+            "missile_imu",
+            "missile_air_data",
+        ];
         if !KINDS.contains(&d.kind.as_str()) {
             return Err(invalid(
                 &format!("devices[{i}].kind"),

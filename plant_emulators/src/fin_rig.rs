@@ -436,6 +436,15 @@ impl FinRig {
     }
 
     fn physics_to(&mut self, t_ns: u64) {
+        self.advance_physics_with(t_ns, |_| {});
+    }
+
+    /// Advance the physics to bus time `t_ns` by whole servo steps, calling
+    /// `each_step` with the servo after every step (for a world that
+    /// integrates more physics in lockstep with the servo, e.g. the missile
+    /// airframe). Never allocates. Frames must still go through
+    /// [`BusNode::on_frame`], which finds the physics already there.
+    pub fn advance_physics_with(&mut self, t_ns: u64, mut each_step: impl FnMut(&FinServo)) {
         let origin = match self.origin_ns {
             Some(o) => o,
             None => {
@@ -460,6 +469,7 @@ impl FinRig {
                 self.servo.accel_radps2(),
             );
             self.accel.step(truth);
+            each_step(&self.servo);
         }
     }
 

@@ -9,12 +9,15 @@
 //!   command watchdog.
 //! - [`mivida`]: the MIVIDA platform (payload on mounts, six PMAs, payload
 //!   accelerometer, inertial shaker), its linearised model and exact FRFs.
+//! - [`missile`]: the pitch-axis missile airframe with fin servo, inertial
+//!   unit and air data (the autopilot scenarios).
 //!
 //! Emulators use the drivers' protocol and transports; they never see a
 //! controller or the bench.
 pub mod accelerometer;
 pub mod fin_rig;
 pub mod fin_servo;
+pub mod missile;
 pub mod mivida;
 pub mod params;
 

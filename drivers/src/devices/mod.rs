@@ -15,11 +15,13 @@
 
 mod accelerometer;
 mod fin_servo;
+pub mod missile;
 pub mod mivida;
 mod sync_master;
 
 pub use accelerometer::AccelerometerDriver;
 pub use fin_servo::FinServoDriver;
+pub use missile::{MissileAirDataDriver, MissileImuDriver};
 pub use mivida::{MividaAccelDriver, MividaPmaDriver};
 pub use sync_master::SyncMaster;
 
