@@ -124,6 +124,19 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Offline controller design: `autopilot` (the missile pitch autopilot's
+    /// Glover–McFarlane designs in observer form). Writes DIR/controller.json,
+    /// DIR/summary.json and DIR/report.md.
+    Design {
+        /// What to design: `autopilot`.
+        kind: String,
+        /// Design configuration TOML (default: the built-in designs/autopilot.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "out/design")]
+        out: PathBuf,
+    },
     /// Export a record's frames as candump -L lines (replayable with canplayer).
     Export {
         /// Write candump -L lines.
@@ -272,6 +285,41 @@ fn real_main() -> Result<i32> {
             }
             println!("outputs in {}", out.display());
             Ok(if summary.pass { 0 } else { 1 })
+        }
+        Command::Design { kind, config, out } => {
+            if kind != "autopilot" {
+                anyhow::bail!("unknown design '{kind}' (known: autopilot)");
+            }
+            use crate::design::autopilot::{run, AutopilotDesignConfig, DEFAULT_CONFIG};
+            let (text, origin) = match &config {
+                Some(p) => (
+                    std::fs::read_to_string(p)
+                        .with_context(|| format!("cannot read {}", p.display()))?,
+                    p.display().to_string(),
+                ),
+                None => (
+                    DEFAULT_CONFIG.to_string(),
+                    "builtin:designs/autopilot.toml".into(),
+                ),
+            };
+            let cfg = AutopilotDesignConfig::parse(&text, &origin)?;
+            let designs = run(&cfg, &out)?;
+            for d in &designs {
+                println!(
+                    "{} M {:.2}: eps_max {:.3} b {:.3} GM {:.1} dB PM {:.1} deg settling {:.3} s overshoot {:.1} % undershoot {:.1} %",
+                    d.weights.name,
+                    d.weights.mach,
+                    d.ncf.eps_max(),
+                    d.ncf.b_achieved,
+                    d.margins.gm_db,
+                    d.margins.pm_deg,
+                    d.step.settling_s,
+                    d.step.overshoot_pct,
+                    d.step.undershoot_pct
+                );
+            }
+            println!("outputs in {}", out.display());
+            Ok(0)
         }
         Command::Identify {
             scenario,

@@ -10,6 +10,7 @@
 //! - [`summary`], [`stats`], [`metrics`], [`busload`]: what a run measured.
 pub mod busload;
 pub mod cli;
+pub mod design;
 pub mod export;
 pub mod faults;
 pub mod graph;

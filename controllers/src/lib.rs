@@ -9,6 +9,7 @@
 //! - [`reference`]: reference profiles from the scenario (steps, chirps, holds).
 //! - [`zero`]: the open-loop controller (zero on every command slot).
 //! - [`metrics`]: step and tracking metrics of recorded signals.
+//! - [`robust`]: offline robust design (Riccati, H∞ norm, Glover–McFarlane).
 // Link the system OpenBLAS that clarabel's SDP cones need.
 extern crate openblas_src;
 
@@ -17,6 +18,7 @@ pub mod fin_position;
 pub mod metrics;
 pub mod params;
 pub mod reference;
+pub mod robust;
 pub mod zero;
 
 pub use fin_position::{FinPositionController, FinPositionParams};

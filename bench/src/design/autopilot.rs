@@ -1,0 +1,458 @@
+//! The pitch autopilot's local designs (the autopilot paper's section 4):
+//! at each operating point P_i = (α₀, M_i), the airframe with its fin servo
+//! is linearised (eq. (3), `plant_emulators::missile::airframe`), shaped with
+//! W1 = k (s + z)/s on the fin command and W2 = diag(1, w_q) on [η, q], and
+//! a Glover–McFarlane controller is computed in observer form (eq. (4),
+//! `controllers::robust::ncf`): K_i, L_i on the shaped plant's states
+//! [α, q, δ, δ̇, ξ] (ξ: W1's integrator).
+//!
+//! Reported per point: ε_max = 1/γ_min (the paper's "robust stability
+//! margin"), the margin b(G_s, K) of the implemented controller at
+//! γ = `gamma_factor`·γ_min, GM and PM of the loop broken at the fin command
+//! (L = −K∞ G_s; python-control's definitions), and the linear closed loop's
+//! response to a unit η step with the reference entering as a state command
+//! u_s = K (x̂ − N_x r) (2-DOF; N_x: the steady state of the shaped plant
+//! with η = r), i.e. the paper's Table 1 criteria.
+//!
+//! Not computed here yet (issue 5's later items): the LMI certificate (8)/(24),
+//! the stability-performance covering and the rate bound (41).
+
+use std::path::Path;
+
+use controllers::robust::{margins, ncfsyn, StateSpace};
+use nalgebra::DMatrix;
+use plant_emulators::missile::{AirframeModel, LinearAirframe, MissileParams};
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use crate::BenchError;
+
+/// The design's configuration (designs/autopilot.toml).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AutopilotDesignConfig {
+    /// Scenario whose `[emulator]` gives the plant.
+    pub scenario: String,
+    /// Trim α of every point, rad.
+    pub alpha_rad: f64,
+    /// γ = gamma_factor · γ_min.
+    pub gamma_factor: f64,
+    /// Settling band, fraction of the final value.
+    pub settle_band: f64,
+    /// Settling-time requirement, s.
+    pub max_settling_s: f64,
+    /// Overshoot requirement, %.
+    pub max_overshoot_pct: f64,
+    /// Step-response window, s.
+    pub step_window_s: f64,
+    /// Margin grid start, rad/s.
+    pub margin_w_min: f64,
+    /// Margin grid end, rad/s.
+    pub margin_w_max: f64,
+    /// Margin grid points.
+    pub margin_points: usize,
+    /// The operating points and their weights.
+    pub points: Vec<PointWeights>,
+}
+
+/// One operating point's weights.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointWeights {
+    /// Name (P1…).
+    pub name: String,
+    /// Mach (frozen).
+    pub mach: f64,
+    /// W1 gain k.
+    pub k: f64,
+    /// W1 zero z, rad/s.
+    pub z_radps: f64,
+    /// W2 weight on q.
+    pub w_q: f64,
+}
+
+/// The built-in configuration.
+pub const DEFAULT_CONFIG: &str = include_str!("../../../designs/autopilot.toml");
+
+/// The paper's Table 2 (ε, GM dB, PM deg per point).
+pub const PAPER_TABLE2: [(f64, f64, f64); 4] = [
+    (0.564, 15.1, 74.8),
+    (0.578, 14.9, 75.1),
+    (0.554, 14.0, 73.4),
+    (0.551, 13.7, 73.7),
+];
+
+fn cfg_err(field: &str, msg: &str) -> BenchError {
+    BenchError::Config(format!("design config: {field}: {msg}"))
+}
+
+impl AutopilotDesignConfig {
+    /// Parse and check.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, BenchError> {
+        let c: AutopilotDesignConfig =
+            toml::from_str(text).map_err(|e| BenchError::Config(format!("{origin}: {e}")))?;
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(cfg_err(name, &format!("{v} must be finite and > 0")))
+            }
+        };
+        if !(c.alpha_rad.is_finite() && c.alpha_rad.abs() < 0.4) {
+            return Err(cfg_err("alpha_rad", "must be within ±0.4 rad"));
+        }
+        if !(c.gamma_factor.is_finite() && c.gamma_factor > 1.0) {
+            return Err(cfg_err("gamma_factor", "must be > 1"));
+        }
+        pos("settle_band", c.settle_band)?;
+        pos("max_settling_s", c.max_settling_s)?;
+        pos("max_overshoot_pct", c.max_overshoot_pct)?;
+        pos("step_window_s", c.step_window_s)?;
+        pos("margin_w_min", c.margin_w_min)?;
+        if !(c.margin_w_max > c.margin_w_min && c.margin_w_max.is_finite()) {
+            return Err(cfg_err("margin_w_max", "must be finite and > margin_w_min"));
+        }
+        if c.margin_points < 100 {
+            return Err(cfg_err("margin_points", "must be >= 100"));
+        }
+        if c.points.is_empty() {
+            return Err(cfg_err("points", "needs at least one point"));
+        }
+        for (i, p) in c.points.iter().enumerate() {
+            if !(p.mach.is_finite() && (1.0..=4.0).contains(&p.mach)) {
+                return Err(cfg_err(&format!("points[{i}].mach"), "must be within 1..4"));
+            }
+            pos(&format!("points[{i}].k"), p.k)?;
+            pos(&format!("points[{i}].z_radps"), p.z_radps)?;
+            pos(&format!("points[{i}].w_q"), p.w_q)?;
+        }
+        Ok(c)
+    }
+}
+
+/// The result at one point.
+#[derive(Debug, Clone)]
+pub struct PointDesign {
+    /// Weights.
+    pub weights: PointWeights,
+    /// Linearised plant.
+    pub plant: LinearAirframe,
+    /// Shaped plant G_s = W2 G W1.
+    pub shaped: StateSpace,
+    /// The Glover–McFarlane design.
+    pub ncf: controllers::robust::NcfDesign,
+    /// Reference state command N_x (shaped-plant states per g of η).
+    pub n_x: DMatrix<f64>,
+    /// Margins of L = −K∞ G_s.
+    pub margins: controllers::robust::Margins,
+    /// Step response: settling s, overshoot %, undershoot %, final value.
+    pub step: StepFigures,
+}
+
+/// Step-response figures of the linear closed loop.
+#[derive(Debug, Clone, Copy)]
+pub struct StepFigures {
+    /// Last time outside the settling band, s.
+    pub settling_s: f64,
+    /// Overshoot, % of the command.
+    pub overshoot_pct: f64,
+    /// Initial undershoot (wrong-way response), % of the command.
+    pub undershoot_pct: f64,
+    /// Value at the end of the window (per unit command).
+    pub final_value: f64,
+}
+
+/// Shape the plant: states [x (4), ξ], input u_s, outputs W2·[η, q].
+pub fn shaped_plant(p: &LinearAirframe, w: &PointWeights) -> StateSpace {
+    let n = p.a.nrows();
+    let mut a = DMatrix::zeros(n + 1, n + 1);
+    a.view_mut((0, 0), (n, n)).copy_from(&p.a);
+    a.view_mut((0, n), (n, 1))
+        .copy_from(&(&p.b * (w.k * w.z_radps)));
+    let mut b = DMatrix::zeros(n + 1, 1);
+    b.view_mut((0, 0), (n, 1)).copy_from(&(&p.b * w.k));
+    b[(n, 0)] = 1.0;
+    let w2 = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, w.w_q]));
+    let mut c = DMatrix::zeros(2, n + 1);
+    c.view_mut((0, 0), (2, n)).copy_from(&(&w2 * &p.c));
+    StateSpace {
+        a,
+        b,
+        c,
+        d: DMatrix::zeros(2, 1),
+    }
+}
+
+/// The closed loop for a unit η reference: states [x (4), x̂ (5), ξ], input r.
+fn step_closed_loop(pd: &PointDesign) -> (DMatrix<f64>, DMatrix<f64>) {
+    let p = &pd.plant;
+    let s = &pd.shaped;
+    let w = &pd.weights;
+    let (n, ns) = (p.a.nrows(), s.n());
+    let nn = n + ns + 1;
+    let f = &pd.ncf.k;
+    let h = &pd.ncf.l;
+    let w2 = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, w.w_q]));
+    let mut a = DMatrix::zeros(nn, nn);
+    a.view_mut((0, 0), (n, n)).copy_from(&p.a);
+    a.view_mut((0, n), (n, ns)).copy_from(&(&p.b * f * w.k));
+    a.view_mut((0, nn - 1), (n, 1))
+        .copy_from(&(&p.b * (w.k * w.z_radps)));
+    a.view_mut((n, 0), (ns, n)).copy_from(&(-(h * &w2 * &p.c)));
+    a.view_mut((n, n), (ns, ns))
+        .copy_from(&(&s.a + &s.b * f + h * &s.c));
+    a.view_mut((nn - 1, n), (1, ns)).copy_from(f);
+    let v = -(f * &pd.n_x)[(0, 0)];
+    let mut b = DMatrix::zeros(nn, 1);
+    b.view_mut((0, 0), (n, 1)).copy_from(&(&p.b * (w.k * v)));
+    b.view_mut((n, 0), (ns, 1)).copy_from(&(&s.b * v));
+    b[(nn - 1, 0)] = v;
+    (a, b)
+}
+
+fn step_figures(pd: &PointDesign, window_s: f64, band: f64) -> StepFigures {
+    let (a, b) = step_closed_loop(pd);
+    let nn = a.nrows();
+    let dt = 1e-3;
+    let mut aug = DMatrix::zeros(nn + 1, nn + 1);
+    aug.view_mut((0, 0), (nn, nn)).copy_from(&(&a * dt));
+    aug.view_mut((0, nn), (nn, 1)).copy_from(&(&b * dt));
+    let e = aug.exp();
+    let ad = e.view((0, 0), (nn, nn)).clone_owned();
+    let bd = e.view((0, nn), (nn, 1)).clone_owned();
+    let c = &pd.plant.c;
+    let mut x = DMatrix::zeros(nn, 1);
+    let steps = (window_s / dt).round() as usize;
+    let mut y = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        y.push((c.row(0) * x.view((0, 0), (c.ncols(), 1)))[(0, 0)]);
+        x = &ad * &x + &bd;
+    }
+    let last_out = y
+        .iter()
+        .rposition(|v| (v - 1.0).abs() > band)
+        .map(|i| (i + 1) as f64 * dt)
+        .unwrap_or(0.0);
+    let ymax = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let ymin = y.iter().copied().fold(f64::INFINITY, f64::min);
+    StepFigures {
+        settling_s: last_out,
+        overshoot_pct: ((ymax - 1.0) * 100.0).max(0.0),
+        undershoot_pct: (-ymin * 100.0).max(0.0),
+        final_value: y.last().copied().unwrap_or(f64::NAN),
+    }
+}
+
+/// Design one point.
+pub fn design_point(
+    model: &AirframeModel,
+    params: &MissileParams,
+    cfg: &AutopilotDesignConfig,
+    w: &PointWeights,
+) -> Result<PointDesign, BenchError> {
+    let plant = model.linearise(
+        cfg.alpha_rad,
+        w.mach,
+        params.servo.omega_rad_s,
+        params.servo.zeta,
+        params.imu.x_a_m,
+    );
+    let shaped = shaped_plant(&plant, w);
+    let ncf = ncfsyn(&shaped, cfg.gamma_factor)
+        .map_err(|e| BenchError::Config(format!("design point {}: {e}", w.name)))?;
+    // N_x: steady state of the shaped plant with η = 1 (u_s = 0, ξ = u/(k z)).
+    let neg_a = -&plant.a;
+    let x_per_u = neg_a
+        .lu()
+        .solve(&plant.b)
+        .ok_or_else(|| BenchError::Config(format!("design point {}: A singular", w.name)))?;
+    let eta_per_u = (plant.c.row(0) * &x_per_u)[(0, 0)];
+    let u_ss = 1.0 / eta_per_u;
+    let n = plant.a.nrows();
+    let mut n_x = DMatrix::zeros(n + 1, 1);
+    n_x.view_mut((0, 0), (n, 1)).copy_from(&(&x_per_u * u_ss));
+    n_x[(n, 0)] = u_ss / (w.k * w.z_radps);
+    let kss = ncf.controller(&shaped);
+    let mut l = shaped
+        .then(&kss)
+        .ok_or_else(|| BenchError::Config("loop shapes".into()))?;
+    l.c = -l.c;
+    l.d = -l.d;
+    let m = margins(&l, cfg.margin_w_min, cfg.margin_w_max, cfg.margin_points);
+    let mut pd = PointDesign {
+        weights: w.clone(),
+        plant,
+        shaped,
+        ncf,
+        n_x,
+        margins: m,
+        step: StepFigures {
+            settling_s: f64::NAN,
+            overshoot_pct: f64::NAN,
+            undershoot_pct: f64::NAN,
+            final_value: f64::NAN,
+        },
+    };
+    pd.step = step_figures(&pd, cfg.step_window_s, cfg.settle_band);
+    Ok(pd)
+}
+
+/// Rows of a matrix, for JSON.
+fn rows(m: &DMatrix<f64>) -> Value {
+    Value::Array(
+        (0..m.nrows())
+            .map(|i| Value::Array((0..m.ncols()).map(|j| json!(m[(i, j)])).collect()))
+            .collect(),
+    )
+}
+
+/// Run the design and write DIR/controller.json, DIR/summary.json, DIR/report.md.
+pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, BenchError> {
+    let sc =
+        crate::scenario::load(&cfg.scenario).map_err(|e| BenchError::Scenario(e.to_string()))?;
+    let params: MissileParams = crate::graph::parse_table(&sc, "emulator", &sc.scenario.emulator)?;
+    params
+        .validate()
+        .map_err(|e| BenchError::Scenario(format!("{}: [emulator]: {e}", sc.origin)))?;
+    let model = AirframeModel::new(&params.airframe)
+        .map_err(|e| BenchError::Scenario(format!("{}: [emulator]: {e}", sc.origin)))?;
+    let designs: Vec<PointDesign> = cfg
+        .points
+        .iter()
+        .map(|w| design_point(&model, &params, cfg, w))
+        .collect::<Result<_, _>>()?;
+    std::fs::create_dir_all(out).map_err(|e| BenchError::Io(format!("{}: {e}", out.display())))?;
+    let points: Vec<Value> = designs
+        .iter()
+        .map(|d| {
+            json!({
+                "name": d.weights.name,
+                "mach": d.weights.mach,
+                "weights": {"k": d.weights.k, "z_radps": d.weights.z_radps, "w_q": d.weights.w_q},
+                "trim": {
+                    "alpha_rad": d.plant.alpha0_rad,
+                    "q_radps": d.plant.q0_radps,
+                    "delta_rad": d.plant.delta0_rad,
+                    "eta_g": d.plant.eta0_g,
+                },
+                "plant": {"a": rows(&d.plant.a), "b": rows(&d.plant.b), "c": rows(&d.plant.c)},
+                "shaped": {"a": rows(&d.shaped.a), "b": rows(&d.shaped.b), "c": rows(&d.shaped.c)},
+                "x": rows(&d.ncf.x),
+                "z": rows(&d.ncf.z),
+                "gamma_min": d.ncf.gamma_min,
+                "gamma": d.ncf.gamma,
+                "eps_max": d.ncf.eps_max(),
+                "b_achieved": d.ncf.b_achieved,
+                "k_gain": rows(&d.ncf.k),
+                "l_gain": rows(&d.ncf.l),
+                "n_x": rows(&d.n_x),
+                "gm_db": d.margins.gm_db,
+                "w_gm_radps": d.margins.w_gm,
+                "pm_deg": d.margins.pm_deg,
+                "w_pm_radps": d.margins.w_pm,
+                "step": {
+                    "settling_s": d.step.settling_s,
+                    "overshoot_pct": d.step.overshoot_pct,
+                    "undershoot_pct": d.step.undershoot_pct,
+                    "final_value": d.step.final_value,
+                },
+            })
+        })
+        .collect();
+    let controller = json!({
+        "kind": "autopilot_gm_observer",
+        "alpha_rad": cfg.alpha_rad,
+        "gamma_factor": cfg.gamma_factor,
+        "scenario": sc.origin,
+        "states": ["alpha_rad", "q_radps", "delta_rad", "delta_dot_radps", "xi"],
+        "outputs": ["normal_accel_g", "pitch_rate_radps"],
+        "points": points,
+    });
+    let met = designs.iter().all(|d| {
+        d.step.settling_s < cfg.max_settling_s
+            && d.step.overshoot_pct < cfg.max_overshoot_pct
+            && (d.step.final_value - 1.0).abs() < 0.01
+    });
+    let col = |f: &dyn Fn(&PointDesign) -> f64| designs.iter().map(f).collect::<Vec<f64>>();
+    let summary = json!({
+        "design": "autopilot",
+        "epsilon": col(&|d| d.ncf.eps_max()),
+        "epsilon_achieved": col(&|d| d.ncf.b_achieved),
+        "gamma_min": col(&|d| d.ncf.gamma_min),
+        "gm_db": col(&|d| d.margins.gm_db),
+        "pm_deg": col(&|d| d.margins.pm_deg),
+        "settling_s": col(&|d| d.step.settling_s),
+        "overshoot_pct": col(&|d| d.step.overshoot_pct),
+        "undershoot_pct": col(&|d| d.step.undershoot_pct),
+        "requirements_met": met,
+        "paper_table2": {
+            "epsilon": PAPER_TABLE2.iter().map(|r| r.0).collect::<Vec<_>>(),
+            "gm_db": PAPER_TABLE2.iter().map(|r| r.1).collect::<Vec<_>>(),
+            "pm_deg": PAPER_TABLE2.iter().map(|r| r.2).collect::<Vec<_>>(),
+        },
+        "not_computed": ["overlaps_mach", "rate_bound_per_s", "lmi_certificate_ok"],
+    });
+    let write = |name: &str, text: String| {
+        std::fs::write(out.join(name), text)
+            .map_err(|e| BenchError::Io(format!("{}: {e}", out.join(name).display())))
+    };
+    let pretty = |v: &Value| serde_json::to_string_pretty(v).unwrap_or_default();
+    write("controller.json", pretty(&controller))?;
+    write("summary.json", pretty(&summary))?;
+    write("report.md", report(cfg, &designs))?;
+    Ok(designs)
+}
+
+fn report(cfg: &AutopilotDesignConfig, designs: &[PointDesign]) -> String {
+    let mut s = String::new();
+    s.push_str("# Pitch autopilot: local Glover–McFarlane designs\n\n");
+    s.push_str(&format!(
+        "Trim α = {:.2}°, fin servo in the model, γ = {} γ_min. ε_max = 1/γ_min is the \
+         optimal margin of the shaped plant (the paper's ε); b is the margin of the \
+         implemented controller at γ. GM/PM of the loop broken at the fin command.\n\n",
+        cfg.alpha_rad.to_degrees(),
+        cfg.gamma_factor
+    ));
+    s.push_str("| point | Mach | k | z rad/s | w_q | ε_max | b | GM dB | PM ° | paper ε | paper GM dB | paper PM ° |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for (i, d) in designs.iter().enumerate() {
+        let paper = PAPER_TABLE2
+            .get(i)
+            .copied()
+            .unwrap_or((f64::NAN, f64::NAN, f64::NAN));
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.1} | {:.1} | {} | {} | {} |\n",
+            d.weights.name,
+            d.weights.mach,
+            d.weights.k,
+            d.weights.z_radps,
+            d.weights.w_q,
+            d.ncf.eps_max(),
+            d.ncf.b_achieved,
+            d.margins.gm_db,
+            d.margins.pm_deg,
+            paper.0,
+            paper.1,
+            paper.2
+        ));
+    }
+    s.push_str(
+        "\nLinear step response of η (unit command, 2-DOF state command), Table 1's criteria:\n\n",
+    );
+    s.push_str("| point | settling s (±5 %) | overshoot % | undershoot % | final |\n|---|---|---|---|---|\n");
+    for d in designs {
+        s.push_str(&format!(
+            "| {} | {:.3} | {:.1} | {:.1} | {:.4} |\n",
+            d.weights.name,
+            d.step.settling_s,
+            d.step.overshoot_pct,
+            d.step.undershoot_pct,
+            d.step.final_value
+        ));
+    }
+    s.push_str(
+        "\nNot computed yet: the LMI certificate of eqs. (8)/(24), the stability-performance \
+         covering (Defs. 1–2) and the scheduling-rate bound (41).\n",
+    );
+    s
+}

@@ -1,0 +1,7 @@
+//! `bench design KIND`: offline controller designs that write an output
+//! directory (controller.json, summary.json, report.md).
+//!
+//! - [`autopilot`]: the missile pitch autopilot's local Glover–McFarlane
+//!   designs in observer form (issue 5).
+
+pub mod autopilot;
