@@ -1,0 +1,309 @@
+//! The missile pitch autopilot (issue 5): the plant over the bus, the
+//! Riccati/H∞ machinery against scipy, and the local designs against scipy
+//! and python-control.
+
+mod common;
+use common::*;
+
+use controllers::robust::{care, hinf_norm, StateSpace};
+use nalgebra::DMatrix;
+use plant_emulators::missile::{AirframeModel, MissileParams};
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+/// A small deterministic generator (the test must not depend on our own RNG wiring).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+    fn mat(&mut self, r: usize, c: usize) -> DMatrix<f64> {
+        DMatrix::from_fn(r, c, |_, _| self.next())
+    }
+}
+
+fn rows(m: &DMatrix<f64>) -> serde_json::Value {
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect::<Vec<f64>>())
+        .collect::<Vec<_>>()
+        .into()
+}
+
+fn python_json(script: &str, input: &serde_json::Value) -> serde_json::Value {
+    let mut child = Command::new("python3")
+        .arg(root().join("tests/python").join(script))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("python3 runs");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.to_string().as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{script} failed");
+    serde_json::from_slice(&out.stdout).expect("python prints JSON")
+}
+
+#[test]
+fn riccati_and_hinf_norm_match_scipy_on_random_problems() {
+    if !require_python(&["scipy", "numpy"]) {
+        return;
+    }
+    let mut r = Lcg(0x5eed_0005);
+    let mut cares = Vec::new();
+    let mut i = 0;
+    while cares.len() < 30 {
+        let n = 2 + i % 9;
+        let m = 1 + i % 3;
+        i += 1;
+        // Shift A around the imaginary axis: some open-loop unstable problems.
+        let a = r.mat(n, n) + DMatrix::identity(n, n) * r.next();
+        let b = r.mat(n, m);
+        let cq = r.mat(n, n);
+        let q = cq.transpose() * &cq + DMatrix::identity(n, n) * 0.1;
+        let x = care(&a, &(&b * b.transpose()), &q).expect("stabilisable, detectable");
+        // Agreement to 1e-8 is only meaningful when X is well conditioned
+        // (relative accuracy ≈ cond(X)·ε): keep problems with cond(X) < 1e6.
+        let ev = x.symmetric_eigenvalues();
+        if ev.max() / ev.min().abs() > 1e6 {
+            continue;
+        }
+        cares.push(serde_json::json!({"a": rows(&a), "b": rows(&b), "q": rows(&q), "x": rows(&x)}));
+    }
+    assert!(i < 60, "too many ill-conditioned draws: {i}");
+    let mut hinfs = Vec::new();
+    for i in 0..15 {
+        let n = 2 + i % 7;
+        // Stable: A = M − (ρ(M) + margin) I.
+        let mm = r.mat(n, n) * 3.0;
+        let rho = mm
+            .complex_eigenvalues()
+            .iter()
+            .map(|l| l.re)
+            .fold(f64::MIN, f64::max);
+        let a = &mm - DMatrix::identity(n, n) * (rho + 0.05 + 0.5 * r.next().abs());
+        let g = StateSpace::new(a, r.mat(n, 2), r.mat(2, n), r.mat(2, 2) * 0.3).unwrap();
+        let (norm, _) = hinf_norm(&g, 1e-12).expect("stable");
+        hinfs.push(serde_json::json!({"a": rows(&g.a), "b": rows(&g.b), "c": rows(&g.c), "d": rows(&g.d), "norm": norm}));
+    }
+    let res = python_json(
+        "care_check.py",
+        &serde_json::json!({"care": cares, "hinf": hinfs}),
+    );
+    let care_err = res["care_max_rel"].as_f64().unwrap();
+    let hinf_err = res["hinf_max_rel"].as_f64().unwrap();
+    eprintln!("CARE vs scipy max rel {care_err:.2e}; H∞ vs sweep max rel {hinf_err:.2e}");
+    assert!(care_err < 1e-8, "CARE differs from scipy by {care_err}");
+    assert!(
+        hinf_err < 1e-8,
+        "H∞ norm differs from the refined sweep by {hinf_err}"
+    );
+}
+
+#[test]
+fn design_matches_scipy_and_python_control_and_meets_table1() {
+    if !require_python(&["scipy", "numpy", "control"]) {
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let o = bench(&["design", "autopilot", "--out", d.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let st = Command::new("python3")
+        .arg(root().join("tests/python/autopilot_design_check.py"))
+        .arg(d.path().join("controller.json"))
+        .arg(root().join("scenarios/autopilot-open-loop.toml"))
+        .status()
+        .unwrap();
+    assert!(
+        st.success(),
+        "the Rust design disagrees with scipy/python-control"
+    );
+    let s = summary(d.path());
+    assert_eq!(s["requirements_met"], true, "{s}");
+    // The paper's Table 1 requirements and Table 2 ranges (ε 0.55–0.58, GM
+    // 13.7–15.1 dB, PM 73–75°), with the slack the reference notes found
+    // feasible with these weights (ε_max 0.54–0.57).
+    for i in 0..4 {
+        let eps = s["epsilon"][i].as_f64().unwrap();
+        let gm = s["gm_db"][i].as_f64().unwrap();
+        let pm = s["pm_deg"][i].as_f64().unwrap();
+        let ts = s["settling_s"][i].as_f64().unwrap();
+        let os = s["overshoot_pct"][i].as_f64().unwrap();
+        assert!((0.5..=0.6).contains(&eps), "P{} ε {eps}", i + 1);
+        assert!(gm > 10.0 && pm > 45.0, "P{} GM {gm} PM {pm}", i + 1);
+        assert!(
+            ts < 1.0 && os < 10.0,
+            "P{} settling {ts} overshoot {os}",
+            i + 1
+        );
+    }
+}
+
+/// Open loop over the simulated bus, Mach held at 3: the airframe starts
+/// trimmed with the fin at zero (C_M(α, 3, 0) = 0, found here by bisection);
+/// a 0.5° gust at 3 s makes the recorded pitch rate ring at the damped
+/// short-period frequency of the linearised airframe (within 2 %) and decay at
+/// its rate (within 15 %). (At α = 0 and M > 2.625 the airframe is statically
+/// unstable, c_m(−7 + 8M/3) > 0, so the scenario's 5° gust at α = 0 is a
+/// nonlinear swing, not a test of the linearisation.)
+#[test]
+fn open_loop_gust_rings_at_the_linearised_short_period() {
+    let text_sc =
+        std::fs::read_to_string(root().join("scenarios/autopilot-open-loop.toml")).unwrap();
+    let v: toml::Table = toml::from_str(&text_sc).unwrap();
+    let mut p: MissileParams = v["emulator"].clone().try_into().unwrap();
+    p.airframe.hold_mach = true;
+    let model = AirframeModel::new(&p.airframe).unwrap();
+    let mach = p.initial.mach;
+    let (mut lo, mut hi) = (0.5f64.to_radians(), 10f64.to_radians());
+    let cm_lo = model.coeff.c_m(lo, mach, 0.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if (model.coeff.c_m(mid, mach, 0.0) > 0.0) == (cm_lo > 0.0) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let alpha_trim = 0.5 * (lo + hi);
+    let (_, q_trim) = model.trim(alpha_trim, mach);
+    let text_sc = text_sc
+        .replace("hold_mach = false", "hold_mach = true")
+        .replace(
+            "[emulator.initial]\nalpha_rad = 0.0\nq_radps = 0.0",
+            &format!("[emulator.initial]\nalpha_rad = {alpha_trim}\nq_radps = {q_trim}"),
+        )
+        .replace(
+            "alpha_step_rad = 0.08726646259943295",
+            "alpha_step_rad = 0.008726646259943295",
+        );
+    assert!(text_sc.contains(&format!("alpha_rad = {alpha_trim}")));
+    let d = tempfile::tempdir().unwrap();
+    let sc = d.path().join("trimmed.toml");
+    std::fs::write(&sc, &text_sc).unwrap();
+    let o = bench(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--duration",
+        "8",
+        "--sim-time",
+        "--quiet",
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let data = std::fs::read(d.path().join("run.mcap")).unwrap();
+    let mut q = Vec::new();
+    for m in mcap::MessageStream::new(&data).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic.ends_with("/decoded/MISSILE_IMU") {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            q.push((m.publish_time, v["PitchRate_radps"].as_f64().unwrap()));
+        }
+    }
+    q.sort_by_key(|s| s.0);
+    assert!(q.len() > 7900, "{} samples", q.len());
+    let t0 = q[0].0;
+    let ts = |s: &(u64, f64)| (s.0 - t0) as f64 * 1e-9;
+    let q_before = q.iter().filter(|s| ts(s) > 2.0 && ts(s) < 2.9).map(|s| s.1);
+    let n_before = q_before.clone().count() as f64;
+    let q_mean = q_before.sum::<f64>() / n_before;
+    // Smooth (21-sample moving average: ≈ 1° of phase lag at 5.6 rad/s, the
+    // same for every crossing), then zero crossings about the trim rate with
+    // hysteresis (noise σ ≈ 2e-3 rad/s) and the largest |q| between crossings.
+    let after: Vec<(f64, f64)> = q
+        .iter()
+        .filter(|s| ts(s) > 3.02 && ts(s) < 7.98)
+        .map(|s| (ts(s), s.1 - q_mean))
+        .collect();
+    let smooth: Vec<(f64, f64)> = after
+        .windows(21)
+        .map(|w| (w[10].0, w.iter().map(|s| s.1).sum::<f64>() / 21.0))
+        .collect();
+    let thr = 0.01;
+    let (mut cross, mut peaks) = (Vec::new(), Vec::new());
+    let mut sign = 0i8;
+    let mut last_cross_t = f64::NAN;
+    let mut peak = (0.0f64, 0.0f64);
+    for w in smooth.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if b.1.abs() > peak.1 {
+            peak = (b.0, b.1.abs());
+        }
+        if sign >= 0 && b.1 > thr {
+            sign = 1;
+        }
+        if sign <= 0 && b.1 < -thr {
+            sign = -1;
+        }
+        let crossed =
+            (sign == 1 && a.1 > 0.0 && b.1 <= 0.0) || (sign == -1 && a.1 < 0.0 && b.1 >= 0.0);
+        if crossed {
+            let t = a.0 + (b.0 - a.0) * a.1 / (a.1 - b.1);
+            if sign == 1 {
+                cross.push(t);
+            }
+            if last_cross_t.is_finite() {
+                peaks.push(peak);
+            }
+            last_cross_t = t;
+            peak = (0.0, 0.0);
+            sign = 0;
+        }
+    }
+    assert!(cross.len() >= 2, "crossings {cross:?}");
+    let period = (cross[cross.len() - 1] - cross[0]) / (cross.len() - 1) as f64;
+    let measured_w = 2.0 * std::f64::consts::PI / period;
+    let lin = model.linearise(
+        alpha_trim,
+        mach,
+        p.servo.omega_rad_s,
+        p.servo.zeta,
+        p.imu.x_a_m,
+    );
+    let sp = lin
+        .a
+        .view((0, 0), (2, 2))
+        .clone_owned()
+        .complex_eigenvalues()
+        .iter()
+        .copied()
+        .max_by(|a, b| a.im.total_cmp(&b.im))
+        .unwrap();
+    // Decay: fit ln|peak| against time (noise-free enough at this amplitude).
+    let big: Vec<(f64, f64)> = peaks.iter().copied().filter(|p| p.1 > 0.01).collect();
+    assert!(big.len() >= 3, "peaks {peaks:?}");
+    let n = big.len() as f64;
+    let (mt, ml) = (
+        big.iter().map(|p| p.0).sum::<f64>() / n,
+        big.iter().map(|p| p.1.ln()).sum::<f64>() / n,
+    );
+    let slope = big
+        .iter()
+        .map(|p| (p.0 - mt) * (p.1.ln() - ml))
+        .sum::<f64>()
+        / big.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>();
+    eprintln!(
+        "trim alpha {:.3} deg; ringing {measured_w:.3} rad/s decay {slope:.3} /s; linearised {:.3} rad/s, {:.3} /s",
+        alpha_trim.to_degrees(),
+        sp.im,
+        sp.re
+    );
+    assert!(
+        (measured_w - sp.im).abs() < 0.02 * sp.im,
+        "{measured_w} vs {}",
+        sp.im
+    );
+    assert!(
+        (slope - sp.re).abs() < 0.15 * sp.re.abs(),
+        "{slope} vs {}",
+        sp.re
+    );
+}
