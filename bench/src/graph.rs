@@ -117,6 +117,7 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             })?;
             Ok(Box::new(c))
         }
+        "autopilot" => autopilot(sc).map(|c| Box::new(c) as Box<dyn Controller>),
         "zero" => {
             if sc.has_device("mivida_pmas") {
                 mivida_pma_config(sc)?;
@@ -131,10 +132,58 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             Ok(Box::new(controllers::zero::ZeroController::new(names)))
         }
         other => Err(BenchError::Scenario(format!(
-            "{}: controller.kind: unknown controller '{other}' (known: fin_position, zero)",
+            "{}: controller.kind: unknown controller '{other}' (known: fin_position, autopilot, zero)",
             sc.origin
         ))),
     }
+}
+
+/// `[controller.params]` of the autopilot.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AutopilotScenarioParams {
+    /// Design configuration TOML (default: the built-in designs/autopilot.toml).
+    #[serde(default)]
+    design: Option<String>,
+    /// Gain law: interpolate (26), hard_switch, linear.
+    schedule: controllers::autopilot::Schedule,
+    /// Overlaps [b_i, c_i] of neighbouring design points' neighbourhoods, Mach.
+    overlaps_mach: Vec<[f64; 2]>,
+    /// Fin command limit, rad.
+    max_fin_rad: f64,
+    /// Mach step of the run-time plant table.
+    plant_grid_step: f64,
+}
+
+/// The gain-scheduled autopilot, designed now from its design configuration
+/// (≈ 0.1 s), so that the controller always matches the design code.
+fn autopilot(
+    sc: &LoadedScenario,
+) -> Result<controllers::autopilot::AutopilotController, BenchError> {
+    use crate::design::autopilot::{tables, AutopilotDesignConfig, DEFAULT_CONFIG};
+    let err = |e: String| BenchError::Scenario(format!("{}: [controller.params]: {e}", sc.origin));
+    let p: AutopilotScenarioParams =
+        parse_table(sc, "controller.params", &sc.scenario.controller.params)?;
+    let (text, origin) = match &p.design {
+        Some(path) => (
+            std::fs::read_to_string(path).map_err(|e| err(format!("design = {path}: {e}")))?,
+            path.clone(),
+        ),
+        None => (
+            DEFAULT_CONFIG.to_string(),
+            "builtin:designs/autopilot.toml".to_string(),
+        ),
+    };
+    let cfg = AutopilotDesignConfig::parse(&text, &origin)?;
+    let t = tables(
+        &cfg,
+        p.schedule,
+        &p.overlaps_mach,
+        p.max_fin_rad,
+        p.plant_grid_step,
+        1.0 / sc.scenario.cycle_hz,
+    )?;
+    controllers::autopilot::AutopilotController::new(t).map_err(|e| err(e.to_string()))
 }
 
 /// The scenario's reference profile.

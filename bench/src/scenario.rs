@@ -23,6 +23,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         "autopilot-open-loop",
         include_str!("../../scenarios/autopilot-open-loop.toml"),
     ),
+    (
+        "autopilot-steps",
+        include_str!("../../scenarios/autopilot-steps.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.

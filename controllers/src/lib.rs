@@ -4,6 +4,7 @@
 //! [`Controller::state_names`] and friends; it never sees a frame, a transport
 //! or a device type, and cannot tell whether its plant is emulated.
 //!
+//! - [`autopilot`]: the gain-scheduled observer-based pitch autopilot (eq. (5), law (26)).
 //! - [`fin_position`]: the fin position loop (feedforward + PI with anti-windup).
 //! - [`excitation`]: open-loop periodic excitation (multisine tables) for identification.
 //! - [`reference`]: reference profiles from the scenario (steps, chirps, holds).
@@ -13,12 +14,14 @@
 // Link the system OpenBLAS that clarabel's SDP cones need.
 extern crate openblas_src;
 
+pub mod autopilot;
 pub mod excitation;
 pub mod fin_position;
 pub mod metrics;
 pub mod params;
 pub mod reference;
 pub mod robust;
+pub mod step_tracker;
 pub mod zero;
 
 pub use fin_position::{FinPositionController, FinPositionParams};

@@ -50,7 +50,9 @@ pub enum Segment {
     Step {
         /// Start, s.
         t_s: f64,
-        /// Reference from then on, rad.
+        /// Reference from then on, rad (or the reference's own unit, e.g.
+        /// g for the autopilot's normal acceleration: `value` is an alias).
+        #[serde(alias = "value")]
         value_rad: f64,
     },
     /// A linear chirp from `t_s` for `duration_s`, then `offset_rad`.

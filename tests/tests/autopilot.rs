@@ -307,3 +307,77 @@ fn open_loop_gust_rings_at_the_linearised_short_period() {
         sp.re
     );
 }
+
+/// The gain-scheduled autopilot over the simulated bus (scenario
+/// autopilot-steps): every metric bound of the scenario holds, the flight
+/// crossed the whole envelope (Mach 3 → 1.5, so every overlap of law (26)),
+/// and the recorded normal acceleration ends each step near its command.
+#[test]
+fn autopilot_steps_fly_the_envelope_within_bounds() {
+    let d = tempfile::tempdir().unwrap();
+    let o = bench(&[
+        "run",
+        "autopilot-steps",
+        "--sim-time",
+        "--quiet",
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let s = summary(d.path());
+    let m = &s["metrics"];
+    for name in [
+        "settling_s_max",
+        "overshoot_pct_max",
+        "steady_state_err_max",
+        "stable",
+        "steps",
+    ] {
+        assert_eq!(m[name]["pass"], true, "{name}: {}", m[name]);
+    }
+    // Independent of the controller's own figures: the recorded IMU η 0.3 s
+    // before each step's end against the command, within 6 % of the step.
+    let data = std::fs::read(d.path().join("run.mcap")).unwrap();
+    let (mut eta, mut mach) = (Vec::new(), Vec::new());
+    for msg in mcap::MessageStream::new(&data).unwrap() {
+        let msg = msg.unwrap();
+        let t = msg.channel.topic.as_str();
+        if t.ends_with("/decoded/MISSILE_IMU") || t.ends_with("/decoded/MISSILE_AIR_DATA") {
+            let v: serde_json::Value = serde_json::from_slice(&msg.data).unwrap();
+            if let Some(x) = v.get("NormalAccel_g").and_then(|x| x.as_f64()) {
+                eta.push((msg.publish_time, x));
+            }
+            if let Some(x) = v.get("Mach").and_then(|x| x.as_f64()) {
+                mach.push(x);
+            }
+        }
+    }
+    eta.sort_by_key(|e| e.0);
+    let mmin = mach.iter().copied().fold(f64::INFINITY, f64::min);
+    let mmax = mach.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    assert!(mmin < 1.55 && mmax > 2.95, "Mach {mmin}..{mmax}");
+    let t0 = eta[0].0;
+    let at = |ts: f64| {
+        eta.iter()
+            .find(|e| (e.0 - t0) as f64 * 1e-9 >= ts)
+            .map(|e| e.1)
+            .unwrap()
+    };
+    // (command, previous command, end of the step) from the scenario file.
+    for (r, r0, end) in [
+        (-10.0, 0.0, 2.0),
+        (10.0, -10.0, 3.5),
+        (-15.0, 10.0, 5.0),
+        (0.0, -15.0, 6.5),
+        (8.0, 0.0, 8.0),
+        (-8.0, 8.0, 9.9),
+    ] {
+        let y = at(end - 0.05);
+        let f64_step: f64 = r - r0;
+        assert!(
+            (y - r).abs() < 0.06 * f64_step.abs(),
+            "step to {r} g: η {y} g at {} s",
+            end - 0.05
+        );
+    }
+}

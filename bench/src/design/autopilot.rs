@@ -306,8 +306,10 @@ fn rows(m: &DMatrix<f64>) -> Value {
     )
 }
 
-/// Run the design and write DIR/controller.json, DIR/summary.json, DIR/report.md.
-pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, BenchError> {
+/// The design's plant (the configured scenario's `[emulator]`) and its local designs.
+pub fn compute(
+    cfg: &AutopilotDesignConfig,
+) -> Result<(Vec<PointDesign>, AirframeModel, MissileParams, String), BenchError> {
     let sc =
         crate::scenario::load(&cfg.scenario).map_err(|e| BenchError::Scenario(e.to_string()))?;
     let params: MissileParams = crate::graph::parse_table(&sc, "emulator", &sc.scenario.emulator)?;
@@ -321,6 +323,112 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
         .iter()
         .map(|w| design_point(&model, &params, cfg, w))
         .collect::<Result<_, _>>()?;
+    Ok((designs, model, params, sc.origin))
+}
+
+/// Weights at Mach `m`: linear between the design points, constant outside.
+pub fn weights_at(points: &[PointWeights], m: f64) -> PointWeights {
+    let first = &points[0];
+    let last = &points[points.len() - 1];
+    if m <= first.mach {
+        return first.clone();
+    }
+    for w in points.windows(2) {
+        if m <= w[1].mach {
+            let s = (m - w[0].mach) / (w[1].mach - w[0].mach);
+            let l = |a: f64, b: f64| a + s * (b - a);
+            return PointWeights {
+                name: format!("M{m:.3}"),
+                mach: m,
+                k: l(w[0].k, w[1].k),
+                z_radps: l(w[0].z_radps, w[1].z_radps),
+                w_q: l(w[0].w_q, w[1].w_q),
+            };
+        }
+    }
+    last.clone()
+}
+
+fn to_s5(m: &DMatrix<f64>) -> controllers::autopilot::Mat5 {
+    controllers::autopilot::Mat5::from_fn(|i, j| m[(i, j)])
+}
+
+/// The run-time autopilot's tables: the local gains K_i, L_i of the design,
+/// Q_i (see below), and the shaped plant on a Mach grid of `grid_step` from
+/// the first to the last design point (weights interpolated linearly in Mach
+/// between the design points).
+///
+/// Q_i solves (A_s,i + L_i C_s,i)ᵀ Q_i + Q_i (A_s,i + L_i C_s,i) = −I: a
+/// Lyapunov matrix of each point's observer error, standing in for the Q_i of
+/// LMI (8)/(24), which is not computed yet.
+pub fn tables(
+    cfg: &AutopilotDesignConfig,
+    schedule: controllers::autopilot::Schedule,
+    overlaps: &[[f64; 2]],
+    max_fin_rad: f64,
+    grid_step: f64,
+    cycle_s: f64,
+) -> Result<controllers::autopilot::AutopilotTables, BenchError> {
+    use controllers::autopilot::{
+        AutopilotTables, LocalGains, Mat25, Mat52, PlantNode, Row5, Vec5,
+    };
+    if !(grid_step.is_finite() && grid_step > 0.0) {
+        return Err(cfg_err("plant_grid_step", "must be finite and > 0"));
+    }
+    let (designs, model, params, _) = compute(cfg)?;
+    let mut points = Vec::new();
+    for d in &designs {
+        if d.shaped.n() != controllers::autopilot::NS {
+            return Err(cfg_err("points", "shaped plant must have 5 states"));
+        }
+        let acl = &d.shaped.a + &d.ncf.l * &d.shaped.c;
+        let q = controllers::robust::lyapunov(&acl, &DMatrix::identity(5, 5))
+            .ok_or_else(|| cfg_err("points", "observer error dynamics not stable"))?;
+        points.push(LocalGains {
+            mach: d.weights.mach,
+            k: Row5::from_fn(|_, j| d.ncf.k[(0, j)]),
+            l: Mat52::from_fn(|i, j| d.ncf.l[(i, j)]),
+            q: to_s5(&q),
+        });
+    }
+    let m0 = cfg.points[0].mach;
+    let m1 = cfg.points[cfg.points.len() - 1].mach;
+    let n = ((m1 - m0) / grid_step).ceil().max(1.0) as usize;
+    let mut plant = Vec::new();
+    for i in 0..=n {
+        let m = (m0 + i as f64 * grid_step).min(m1);
+        let w = weights_at(&cfg.points, m);
+        let d = design_point(&model, &params, cfg, &w)?;
+        plant.push(PlantNode {
+            mach: m,
+            a: to_s5(&d.shaped.a),
+            b: Vec5::from_fn(|i, _| d.shaped.b[(i, 0)]),
+            c: Mat25::from_fn(|i, j| d.shaped.c[(i, j)]),
+            n_x: Vec5::from_fn(|i, _| d.n_x[(i, 0)]),
+            eta0_g: d.plant.eta0_g,
+            q0_radps: d.plant.q0_radps,
+            delta0_rad: d.plant.delta0_rad,
+            k: w.k,
+            z_radps: w.z_radps,
+            w_q: w.w_q,
+        });
+        if m >= m1 {
+            break;
+        }
+    }
+    Ok(AutopilotTables {
+        plant,
+        points,
+        overlaps: overlaps.to_vec(),
+        schedule,
+        max_fin_rad,
+        cycle_s,
+    })
+}
+
+/// Run the design and write DIR/controller.json, DIR/summary.json, DIR/report.md.
+pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, BenchError> {
+    let (designs, _, _, origin) = compute(cfg)?;
     std::fs::create_dir_all(out).map_err(|e| BenchError::Io(format!("{}: {e}", out.display())))?;
     let points: Vec<Value> = designs
         .iter()
@@ -363,7 +471,7 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
         "kind": "autopilot_gm_observer",
         "alpha_rad": cfg.alpha_rad,
         "gamma_factor": cfg.gamma_factor,
-        "scenario": sc.origin,
+        "scenario": origin,
         "states": ["alpha_rad", "q_radps", "delta_rad", "delta_dot_radps", "xi"],
         "outputs": ["normal_accel_g", "pitch_rate_radps"],
         "points": points,

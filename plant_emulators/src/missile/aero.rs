@@ -255,6 +255,12 @@ pub struct AirframeParams {
     /// Hold Mach constant (true: the axial equation is not integrated, Mach
     /// stays at its initial value; false: Ṁ from the axial equation).
     pub hold_mach: bool,
+    /// A prescribed Mach profile instead of the axial equation: Ṁ = this
+    /// constant (1/s), until Mach reaches `prescribed_mach_floor`. None: the
+    /// axial equation. Ignored with `hold_mach`.
+    pub prescribed_mach_rate_per_s: Option<f64>,
+    /// Lowest Mach of the prescribed profile.
+    pub prescribed_mach_floor: f64,
 }
 
 impl Default for AirframeParams {
@@ -269,6 +275,8 @@ impl Default for AirframeParams {
             coefficients: AeroCoefficients::BENCHMARK,
             scale: AeroScale::default(),
             hold_mach: false,
+            prescribed_mach_rate_per_s: None,
+            prescribed_mach_floor: 1.5,
         }
     }
 }
@@ -296,6 +304,10 @@ impl AirframeParams {
         ] {
             finite(name, v)?;
         }
+        if let Some(r) = self.prescribed_mach_rate_per_s {
+            finite("airframe.prescribed_mach_rate_per_s", r)?;
+        }
+        positive("airframe.prescribed_mach_floor", self.prescribed_mach_floor)?;
         self.scale.validate()
     }
 

@@ -10,7 +10,8 @@
 //! ```text
 //! α̇ = q̄ S / (m V) · (C_N cos α − C_A sin α) + q
 //! q̇ = q̄ S d / I_yy · C_M
-//! Ṁ = q̄ S / (m a) · (C_N sin α + C_A cos α)      (0 with `hold_mach`)
+//! Ṁ = q̄ S / (m a) · (C_N sin α + C_A cos α)      (0 with `hold_mach`;
+//!                                                 a constant with `prescribed_mach_rate_per_s`)
 //! ```
 //!
 //! (from u̇ = X/m − q w, ẇ = Z/m + q u with u = V cos α, w = V sin α; the
@@ -87,10 +88,16 @@ impl AirframeModel {
         AirframeRates {
             alpha_dot: force / v * (cn * co - ca * s) + x.q_radps,
             q_dot: qbar * p.area_m2 * p.diameter_m / p.iyy_kgm2 * cm,
-            mach_dot: if p.hold_mach {
-                0.0
-            } else {
-                force / p.sound_speed_mps * (cn * s + ca * co)
+            mach_dot: match (p.hold_mach, p.prescribed_mach_rate_per_s) {
+                (true, _) => 0.0,
+                (false, Some(r)) => {
+                    if x.mach <= p.prescribed_mach_floor && r < 0.0 {
+                        0.0
+                    } else {
+                        r
+                    }
+                }
+                (false, None) => force / p.sound_speed_mps * (cn * s + ca * co),
             },
         }
     }

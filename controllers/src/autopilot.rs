@@ -1,0 +1,362 @@
+//! The gain-scheduled observer-based pitch autopilot at run time (the
+//! autopilot paper's eq. (5) with the interpolation law (26)), scheduled on
+//! the measured Mach ρ.
+//!
+//! Each cycle (T = `cycle_s`), with deviations from the trim at the design α
+//! (η₀(ρ), q₀(ρ), δ₀(ρ) from the plant table) and the shaped plant
+//! (A_s, B_s, C_s)(ρ) (the airframe with servo, W1 = k(s + z)/s and
+//! W2 = diag(1, w_q), linearised on a Mach grid and interpolated linearly):
+//!
+//! ```text
+//! y_s = W2 [η − η₀, q − q₀]
+//! u_s = K(ρ) (x̂ − N_x(ρ) (r − η₀))                   state command (2-DOF)
+//! δ_c = δ₀ + k z ξ + k u_s,  clamped to ±max_fin_rad   W1
+//! x̂̇ = A_s x̂ + B_s u_s + L(ρ) (C_s x̂ − y_s)            eq. (5), RK4 over T
+//! ξ̇ = u_s                                               (frozen while δ_c is clamped and u_s pushes outward)
+//! ```
+//!
+//! Gains by [`Schedule`]:
+//! - `interpolate`: law (26). Outside the overlaps [b_i, c_i] the local
+//!   (K_i, L_i); inside, with μ = (c_i − ρ)/(c_i − b_i),
+//!   K = (μ K_i P_i + (1 − μ) K_{i+1} P_{i+1}) P(ρ)⁻¹ = μ K_i + (1 − μ) K_{i+1}
+//!   (P_1 = … = P_q, Theorem 1) and
+//!   L = Q(ρ)⁻¹ (μ Q_i L_i + (1 − μ) Q_{i+1} L_{i+1}), Q(ρ) = μ Q_i + (1 − μ) Q_{i+1};
+//! - `hard_switch`: the local controller of the nearer design point;
+//! - `linear`: naive linear interpolation of K and L over the overlaps.
+//!
+//! `process` does not allocate: every matrix is fixed-size.
+
+use nalgebra::{SMatrix, SVector};
+use serde::Deserialize;
+
+use crate::params::ParamError;
+use crate::step_tracker::StepTracker;
+use crate::Controller;
+
+/// Shaped-plant order: [α, q, δ, δ̇, ξ].
+pub const NS: usize = 5;
+/// Outputs: [η, q].
+pub const NY: usize = 2;
+
+/// 5×5.
+pub type Mat5 = SMatrix<f64, NS, NS>;
+/// 5×2.
+pub type Mat52 = SMatrix<f64, NS, NY>;
+/// 2×5.
+pub type Mat25 = SMatrix<f64, NY, NS>;
+/// 1×5.
+pub type Row5 = SMatrix<f64, 1, NS>;
+/// 5-vector.
+pub type Vec5 = SVector<f64, NS>;
+
+/// How the local gains are combined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Schedule {
+    /// The paper's law (26).
+    Interpolate,
+    /// Switch at the middle of each overlap.
+    HardSwitch,
+    /// Linear interpolation of K and L over each overlap.
+    Linear,
+}
+
+/// One node of the plant table (a Mach grid point).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantNode {
+    /// Mach.
+    pub mach: f64,
+    /// Shaped A_s.
+    pub a: Mat5,
+    /// Shaped B_s.
+    pub b: Vec5,
+    /// Shaped C_s (W2 included).
+    pub c: Mat25,
+    /// State command per g of η: N_x.
+    pub n_x: Vec5,
+    /// Trim η₀, g.
+    pub eta0_g: f64,
+    /// Trim q₀, rad/s.
+    pub q0_radps: f64,
+    /// Trim δ₀, rad.
+    pub delta0_rad: f64,
+    /// W1 gain k.
+    pub k: f64,
+    /// W1 zero z, rad/s.
+    pub z_radps: f64,
+    /// W2 weight w_q.
+    pub w_q: f64,
+}
+
+/// One design point's local controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalGains {
+    /// Mach of the point.
+    pub mach: f64,
+    /// State feedback K_i.
+    pub k: Row5,
+    /// Observer gain L_i.
+    pub l: Mat52,
+    /// Q_i of the interpolation law.
+    pub q: Mat5,
+}
+
+/// Everything the autopilot needs (built by the bench from the design).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AutopilotTables {
+    /// Plant nodes, increasing Mach.
+    pub plant: Vec<PlantNode>,
+    /// Local controllers, increasing Mach.
+    pub points: Vec<LocalGains>,
+    /// Overlaps [b_i, c_i] between points i and i+1.
+    pub overlaps: Vec<[f64; 2]>,
+    /// Gain law.
+    pub schedule: Schedule,
+    /// Fin command limit, rad.
+    pub max_fin_rad: f64,
+    /// Cycle, s.
+    pub cycle_s: f64,
+}
+
+impl AutopilotTables {
+    /// Check the tables; names the first bad field.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let n = self.points.len();
+        ParamError::check(n >= 1, "controller.points", n as f64, "needs >= 1 point")?;
+        ParamError::check(
+            self.overlaps.len() + 1 == n,
+            "controller.params.overlaps_mach",
+            self.overlaps.len() as f64,
+            "needs one overlap per pair of neighbouring design points",
+        )?;
+        for (i, o) in self.overlaps.iter().enumerate() {
+            let (lo, hi) = (self.points[i].mach, self.points[i + 1].mach);
+            ParamError::check(
+                o[0].is_finite() && o[1].is_finite() && lo <= o[0] && o[0] < o[1] && o[1] <= hi,
+                "controller.params.overlaps_mach",
+                o[0],
+                "each [b_i, c_i] must satisfy M_i <= b_i < c_i <= M_{i+1}",
+            )?;
+        }
+        ParamError::check(
+            self.plant.len() >= 2 && self.plant.windows(2).all(|w| w[0].mach < w[1].mach),
+            "controller.plant",
+            self.plant.len() as f64,
+            "needs >= 2 nodes in increasing Mach",
+        )?;
+        ParamError::check(
+            self.max_fin_rad.is_finite() && self.max_fin_rad > 0.0,
+            "controller.params.max_fin_rad",
+            self.max_fin_rad,
+            "must be finite and > 0",
+        )?;
+        ParamError::check(
+            self.cycle_s.is_finite() && self.cycle_s > 0.0,
+            "controller.params.cycle_s",
+            self.cycle_s,
+            "must be finite and > 0",
+        )
+    }
+}
+
+const STATE: &[&str] = &["normal_accel_g", "pitch_rate_radps", "mach"];
+const COMMANDS: &[&str] = &["fin_angle_cmd_rad"];
+const REFERENCE: &[&str] = &["normal_accel_ref_g"];
+
+/// The run-time autopilot; see the module doc.
+pub struct AutopilotController {
+    t: AutopilotTables,
+    x_hat: Vec5,
+    xi: f64,
+    started: bool,
+    mach_min: f64,
+    mach_max: f64,
+    sat_cycles: u64,
+    cycles: u64,
+    steps: StepTracker,
+}
+
+struct Interp {
+    a: Mat5,
+    b: Vec5,
+    c: Mat25,
+    n_x: Vec5,
+    eta0: f64,
+    q0: f64,
+    delta0: f64,
+    k: f64,
+    z: f64,
+    w_q: f64,
+}
+
+impl AutopilotController {
+    /// Build from validated tables.
+    pub fn new(t: AutopilotTables) -> Result<Self, ParamError> {
+        t.validate()?;
+        Ok(AutopilotController {
+            x_hat: Vec5::zeros(),
+            xi: 0.0,
+            started: false,
+            mach_min: f64::INFINITY,
+            mach_max: f64::NEG_INFINITY,
+            sat_cycles: 0,
+            cycles: 0,
+            // Table 1's criteria per step of ≥ 1 g: ±5 % settling band,
+            // steady-state error averaged over the last 0.3 s of each step.
+            steps: StepTracker::new(0.05, 1.0, 0.3, t.cycle_s),
+            t,
+        })
+    }
+
+    fn plant_at(&self, m: f64) -> Interp {
+        let p = &self.t.plant;
+        let m = m.clamp(p[0].mach, p[p.len() - 1].mach);
+        let j = p
+            .windows(2)
+            .position(|w| m <= w[1].mach)
+            .unwrap_or(p.len() - 2);
+        let (n0, n1) = (&p[j], &p[j + 1]);
+        let s = (m - n0.mach) / (n1.mach - n0.mach);
+        let lerp = |a: f64, b: f64| a + s * (b - a);
+        Interp {
+            a: n0.a + (n1.a - n0.a) * s,
+            b: n0.b + (n1.b - n0.b) * s,
+            c: n0.c + (n1.c - n0.c) * s,
+            n_x: n0.n_x + (n1.n_x - n0.n_x) * s,
+            eta0: lerp(n0.eta0_g, n1.eta0_g),
+            q0: lerp(n0.q0_radps, n1.q0_radps),
+            delta0: lerp(n0.delta0_rad, n1.delta0_rad),
+            k: lerp(n0.k, n1.k),
+            z: lerp(n0.z_radps, n1.z_radps),
+            w_q: lerp(n0.w_q, n1.w_q),
+        }
+    }
+
+    /// K(ρ), L(ρ) by the schedule (see the module doc).
+    pub fn gains_at(&self, m: f64) -> (Row5, Mat52) {
+        let pts = &self.t.points;
+        for (i, o) in self.t.overlaps.iter().enumerate() {
+            let (b, c) = (o[0], o[1]);
+            if m < b {
+                return (pts[i].k, pts[i].l);
+            }
+            if m <= c {
+                let mu = (c - m) / (c - b);
+                let (p0, p1) = (&pts[i], &pts[i + 1]);
+                return match self.t.schedule {
+                    Schedule::HardSwitch => {
+                        if mu >= 0.5 {
+                            (p0.k, p0.l)
+                        } else {
+                            (p1.k, p1.l)
+                        }
+                    }
+                    Schedule::Linear => {
+                        (p0.k * mu + p1.k * (1.0 - mu), p0.l * mu + p1.l * (1.0 - mu))
+                    }
+                    Schedule::Interpolate => {
+                        let q = p0.q * mu + p1.q * (1.0 - mu);
+                        let lbar = p0.q * p0.l * mu + p1.q * p1.l * (1.0 - mu);
+                        let l = q.cholesky().map(|ch| ch.solve(&lbar)).unwrap_or(p0.l);
+                        (p0.k * mu + p1.k * (1.0 - mu), l)
+                    }
+                };
+            }
+        }
+        let last = &pts[pts.len() - 1];
+        (last.k, last.l)
+    }
+}
+
+impl Controller for AutopilotController {
+    fn name(&self) -> &str {
+        "autopilot"
+    }
+    fn state_names(&self) -> &[&'static str] {
+        STATE
+    }
+    fn command_names(&self) -> &[&'static str] {
+        COMMANDS
+    }
+    fn reference_names(&self) -> &[&'static str] {
+        REFERENCE
+    }
+    fn start(&mut self) {
+        self.x_hat = Vec5::zeros();
+        self.xi = 0.0;
+        self.started = false;
+    }
+    fn process(&mut self, t_s: f64, reference: &[f64], state: &[f64], commands: &mut [f64]) {
+        let (Some(&r), Some(&eta), Some(&q), Some(&mach), Some(cmd)) = (
+            reference.first(),
+            state.first(),
+            state.get(1),
+            state.get(2),
+            commands.first_mut(),
+        ) else {
+            return;
+        };
+        if !(r.is_finite() && eta.is_finite() && q.is_finite() && mach.is_finite() && mach > 0.5) {
+            // No valid measurement yet: hold the fin at zero.
+            *cmd = 0.0;
+            return;
+        }
+        self.cycles += 1;
+        self.steps.update(t_s, r, eta);
+        self.mach_min = self.mach_min.min(mach);
+        self.mach_max = self.mach_max.max(mach);
+        let p = self.plant_at(mach);
+        let (k, l) = self.gains_at(mach);
+        let y_s = SVector::<f64, NY>::new(eta - p.eta0, p.w_q * (q - p.q0));
+        if !self.started {
+            // Start the estimate at the measured steady state: x̂ = N_x (η − η₀).
+            self.x_hat = p.n_x * (eta - p.eta0);
+            self.xi = self.x_hat[NS - 1];
+            self.started = true;
+        }
+        let u_s = (k * (self.x_hat - p.n_x * (r - p.eta0)))[(0, 0)];
+        let raw = p.delta0 + p.k * p.z * self.xi + p.k * u_s;
+        let lim = self.t.max_fin_rad;
+        let delta_c = raw.clamp(-lim, lim);
+        let saturated = raw != delta_c;
+        self.sat_cycles += u64::from(saturated);
+        *cmd = delta_c;
+        // Observer (5), RK4 with u_s and y held over the cycle.
+        let h = self.t.cycle_s;
+        let f = |x: &Vec5| p.a * x + p.b * u_s + l * (p.c * x - y_s);
+        let k1 = f(&self.x_hat);
+        let k2 = f(&(self.x_hat + k1 * (0.5 * h)));
+        let k3 = f(&(self.x_hat + k2 * (0.5 * h)));
+        let k4 = f(&(self.x_hat + k3 * h));
+        self.x_hat += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        // W1's integrator, conditional on the clamp.
+        if !(saturated && (raw - delta_c) * u_s > 0.0) {
+            self.xi += h * u_s;
+        }
+    }
+    fn stop(&mut self) {
+        self.steps.finish();
+    }
+    fn metrics(&self) -> Vec<(&'static str, f64)> {
+        let s = &self.steps;
+        // 1 when the loop stayed bounded (|η| under 60 g, inside the IMU's range).
+        let stable = if s.y_abs_max.is_finite() && s.y_abs_max < 60.0 {
+            1.0
+        } else {
+            0.0
+        };
+        vec![
+            ("steps", f64::from(s.steps)),
+            ("settling_s_max", s.settling_s_max),
+            ("overshoot_pct_max", s.overshoot_pct_max),
+            ("steady_state_err_pct_max", s.steady_state_err_pct_max),
+            ("stable", stable),
+            ("mach_min", self.mach_min),
+            ("mach_max", self.mach_max),
+            (
+                "fin_saturated_pct",
+                100.0 * self.sat_cycles as f64 / self.cycles.max(1) as f64,
+            ),
+        ]
+    }
+}

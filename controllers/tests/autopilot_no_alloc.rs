@@ -1,0 +1,92 @@
+//! The autopilot's hot path (`process`, with the law-(26) interpolation's
+//! Cholesky solve inside an overlap) never allocates: counted with a wrapping
+//! global allocator.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use controllers::autopilot::{
+    AutopilotController, AutopilotTables, LocalGains, Mat25, Mat5, Mat52, PlantNode, Row5,
+    Schedule, Vec5,
+};
+use controllers::Controller;
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        System.alloc(l)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        System.dealloc(p, l)
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        System.realloc(p, l, n)
+    }
+}
+
+#[global_allocator]
+static A: Counting = Counting;
+
+fn node(mach: f64) -> PlantNode {
+    PlantNode {
+        mach,
+        a: Mat5::identity() * -2.0,
+        b: Vec5::from_element(1.0),
+        c: Mat25::from_fn(|i, j| if i == j { 1.0 } else { 0.0 }),
+        n_x: Vec5::from_element(0.1),
+        eta0_g: -1.0,
+        q0_radps: 0.01,
+        delta0_rad: -0.02,
+        k: 0.1,
+        z_radps: 2.0,
+        w_q: 5.0,
+    }
+}
+
+fn gains(mach: f64, s: f64) -> LocalGains {
+    LocalGains {
+        mach,
+        k: Row5::from_element(-0.1 * s),
+        l: Mat52::from_element(-0.5 * s),
+        q: Mat5::identity() * (1.0 + s),
+    }
+}
+
+#[test]
+fn process_does_not_allocate_across_an_overlap() {
+    for schedule in [
+        Schedule::Interpolate,
+        Schedule::HardSwitch,
+        Schedule::Linear,
+    ] {
+        let t = AutopilotTables {
+            plant: vec![node(1.5), node(3.0)],
+            points: vec![gains(1.5, 1.0), gains(3.0, 2.0)],
+            overlaps: vec![[2.0, 2.5]],
+            schedule,
+            max_fin_rad: 0.5,
+            cycle_s: 1e-3,
+        };
+        let mut c = AutopilotController::new(t).unwrap();
+        c.start();
+        let mut u = [0.0];
+        let before = ALLOCS.load(Ordering::SeqCst);
+        for k in 0..3000 {
+            let t = k as f64 * 1e-3;
+            let mach = 3.0 - 0.5 * t;
+            let r = if t > 0.5 { -5.0 } else { 0.0 };
+            c.process(t, &[r], &[-1.0 + 0.1 * u[0], 0.01, mach], &mut u);
+        }
+        let after = ALLOCS.load(Ordering::SeqCst);
+        assert_eq!(
+            after - before,
+            0,
+            "allocations on the hot path ({schedule:?})"
+        );
+        assert!(u[0].is_finite() && u[0].abs() <= 0.5);
+    }
+}
