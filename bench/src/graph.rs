@@ -153,6 +153,17 @@ struct AutopilotScenarioParams {
     max_fin_rad: f64,
     /// Mach step of the run-time plant table.
     plant_grid_step: f64,
+    /// Time of the expected disturbance (the emulator's wind step), s: the
+    /// controller reports the recovery time after it.
+    #[serde(default)]
+    disturbance_t_s: Option<f64>,
+    /// Recovery band of |η − r|, g. Default 0.5.
+    #[serde(default = "default_disturbance_band")]
+    disturbance_band_g: f64,
+}
+
+fn default_disturbance_band() -> f64 {
+    0.5
 }
 
 /// The gain-scheduled autopilot, designed now from its design configuration
@@ -182,6 +193,7 @@ fn autopilot(
         p.max_fin_rad,
         p.plant_grid_step,
         1.0 / sc.scenario.cycle_hz,
+        (p.disturbance_t_s, p.disturbance_band_g),
     )?;
     controllers::autopilot::AutopilotController::new(t).map_err(|e| err(e.to_string()))
 }

@@ -27,6 +27,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         "autopilot-steps",
         include_str!("../../scenarios/autopilot-steps.toml"),
     ),
+    (
+        "autopilot-wind",
+        include_str!("../../scenarios/autopilot-wind.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.

@@ -116,6 +116,11 @@ pub struct AutopilotTables {
     pub max_fin_rad: f64,
     /// Cycle, s.
     pub cycle_s: f64,
+    /// When a disturbance (the wind step) is expected, s: the controller
+    /// reports how long |η − r| stays outside `disturbance_band_g` after it.
+    pub disturbance_t_s: Option<f64>,
+    /// Recovery band, g.
+    pub disturbance_band_g: f64,
 }
 
 impl AutopilotTables {
@@ -150,6 +155,20 @@ impl AutopilotTables {
             self.max_fin_rad,
             "must be finite and > 0",
         )?;
+        if let Some(td) = self.disturbance_t_s {
+            ParamError::check(
+                td.is_finite() && td >= 0.0,
+                "controller.params.disturbance_t_s",
+                td,
+                "must be finite and >= 0",
+            )?;
+        }
+        ParamError::check(
+            self.disturbance_band_g.is_finite() && self.disturbance_band_g > 0.0,
+            "controller.params.disturbance_band_g",
+            self.disturbance_band_g,
+            "must be finite and > 0",
+        )?;
         ParamError::check(
             self.cycle_s.is_finite() && self.cycle_s > 0.0,
             "controller.params.cycle_s",
@@ -174,6 +193,8 @@ pub struct AutopilotController {
     sat_cycles: u64,
     cycles: u64,
     steps: StepTracker,
+    dist_last_out_s: f64,
+    dist_peak_g: f64,
 }
 
 struct Interp {
@@ -204,6 +225,8 @@ impl AutopilotController {
             // Table 1's criteria per step of ≥ 1 g: ±5 % settling band,
             // steady-state error averaged over the last 0.3 s of each step.
             steps: StepTracker::new(0.05, 1.0, 0.3, t.cycle_s),
+            dist_last_out_s: f64::NAN,
+            dist_peak_g: 0.0,
             t,
         })
     }
@@ -303,6 +326,15 @@ impl Controller for AutopilotController {
         }
         self.cycles += 1;
         self.steps.update(t_s, r, eta);
+        if let Some(td) = self.t.disturbance_t_s {
+            if t_s >= td {
+                let e = (eta - r).abs();
+                self.dist_peak_g = self.dist_peak_g.max(e);
+                if e > self.t.disturbance_band_g || self.dist_last_out_s.is_nan() {
+                    self.dist_last_out_s = t_s;
+                }
+            }
+        }
         self.mach_min = self.mach_min.min(mach);
         self.mach_max = self.mach_max.max(mach);
         let p = self.plant_at(mach);
@@ -351,6 +383,13 @@ impl Controller for AutopilotController {
             ("overshoot_pct_max", s.overshoot_pct_max),
             ("steady_state_err_pct_max", s.steady_state_err_pct_max),
             ("stable", stable),
+            (
+                "disturbance_recovery_s",
+                self.t
+                    .disturbance_t_s
+                    .map_or(f64::NAN, |td| self.dist_last_out_s - td),
+            ),
+            ("disturbance_peak_g", self.dist_peak_g),
             ("mach_min", self.mach_min),
             ("mach_max", self.mach_max),
             (

@@ -70,6 +70,8 @@ fn process_does_not_allocate_across_an_overlap() {
             schedule,
             max_fin_rad: 0.5,
             cycle_s: 1e-3,
+            disturbance_t_s: Some(1.0),
+            disturbance_band_g: 0.5,
         };
         let mut c = AutopilotController::new(t).unwrap();
         c.start();

@@ -381,3 +381,62 @@ fn autopilot_steps_fly_the_envelope_within_bounds() {
         );
     }
 }
+
+/// Read one decoded signal of one message from a run's record, sorted by time (s from the first).
+fn signal(dir: &std::path::Path, topic_end: &str, field: &str) -> Vec<(f64, f64)> {
+    let data = std::fs::read(dir.join("run.mcap")).unwrap();
+    let mut v = Vec::new();
+    for msg in mcap::MessageStream::new(&data).unwrap() {
+        let msg = msg.unwrap();
+        if msg.channel.topic.ends_with(topic_end) {
+            let j: serde_json::Value = serde_json::from_slice(&msg.data).unwrap();
+            if let Some(x) = j.get(field).and_then(|x| x.as_f64()) {
+                v.push((msg.publish_time, x));
+            }
+        }
+    }
+    v.sort_by_key(|s| s.0);
+    let t0 = v.first().map(|s| s.0).unwrap_or(0);
+    v.into_iter()
+        .map(|(t, x)| ((t - t0) as f64 * 1e-9, x))
+        .collect()
+}
+
+/// The 5° gust at 3 s (scenario autopilot-wind) is seen in the recorded η
+/// (a jump of several g) and rejected: the recorded η is back within 0.5 g of
+/// the −10 g command 1 s later, as the paper's Fig. 9 claims.
+#[test]
+fn autopilot_rejects_the_wind_gust_within_a_second() {
+    let d = tempfile::tempdir().unwrap();
+    let o = bench(&[
+        "run",
+        "autopilot-wind",
+        "--sim-time",
+        "--quiet",
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let s = summary(d.path());
+    assert_eq!(
+        s["metrics"]["wind_recovery_s"]["pass"], true,
+        "{}",
+        s["metrics"]
+    );
+    let eta = signal(d.path(), "/decoded/MISSILE_IMU", "NormalAccel_g");
+    let worst_dev = eta
+        .iter()
+        .filter(|s| s.0 >= 3.0 && s.0 < 3.2)
+        .map(|s| (s.1 + 10.0).abs())
+        .fold(0.0, f64::max);
+    assert!(worst_dev > 3.0, "the gust must show: {worst_dev} g");
+    let after = eta
+        .iter()
+        .filter(|s| s.0 >= 4.0 && s.0 < 6.0)
+        .map(|s| (s.1 + 10.0).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        after < 0.5,
+        "η {after} g away from the command 1 s after the gust"
+    );
+}

@@ -368,6 +368,7 @@ pub fn tables(
     max_fin_rad: f64,
     grid_step: f64,
     cycle_s: f64,
+    disturbance: (Option<f64>, f64),
 ) -> Result<controllers::autopilot::AutopilotTables, BenchError> {
     use controllers::autopilot::{
         AutopilotTables, LocalGains, Mat25, Mat52, PlantNode, Row5, Vec5,
@@ -423,6 +424,8 @@ pub fn tables(
         schedule,
         max_fin_rad,
         cycle_s,
+        disturbance_t_s: disturbance.0,
+        disturbance_band_g: disturbance.1,
     })
 }
 
