@@ -31,6 +31,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         "autopilot-wind",
         include_str!("../../scenarios/autopilot-wind.toml"),
     ),
+    (
+        "autopilot-robust",
+        include_str!("../../scenarios/autopilot-robust.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.

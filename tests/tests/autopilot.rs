@@ -440,3 +440,85 @@ fn autopilot_rejects_the_wind_gust_within_a_second() {
         "η {after} g away from the command 1 s after the gust"
     );
 }
+
+/// Robustness (the paper's Fig. 8): the four moment coefficients scaled
+/// independently, uniformly within ±25 %, 50 seeded draws of
+/// autopilot-robust; every draw must pass the scenario's bounds (stable,
+/// settling, overshoot, steady-state error). Two runs at a time.
+#[test]
+fn autopilot_robust_to_25_percent_moment_uncertainty() {
+    const DRAWS: usize = 50;
+    const SPREAD: f64 = 0.25;
+    let base = std::fs::read_to_string(root().join("scenarios/autopilot-robust.toml")).unwrap();
+    let nominal = "[emulator.airframe.scale]                 # the campaign overwrites these\na_m = 1.0\nb_m = 1.0\nc_m = 1.0\nd_m = 1.0\n";
+    assert!(base.contains(nominal));
+    let mut r = Lcg(0x0b05_7025);
+    let dir = tempfile::tempdir().unwrap();
+    let mut jobs = Vec::new();
+    for i in 0..DRAWS {
+        let s: Vec<f64> = (0..4).map(|_| 1.0 + SPREAD * r.next()).collect();
+        let text = base.replace(
+            nominal,
+            &format!(
+                "[emulator.airframe.scale]\na_m = {}\nb_m = {}\nc_m = {}\nd_m = {}\n",
+                s[0], s[1], s[2], s[3]
+            ),
+        );
+        let sc = dir.path().join(format!("draw{i}.toml"));
+        std::fs::write(&sc, text).unwrap();
+        jobs.push((i, s, sc, dir.path().join(format!("out{i}"))));
+    }
+    let results: Vec<(usize, Vec<f64>, serde_json::Value)> = std::thread::scope(|scope| {
+        let halves: Vec<_> = jobs
+            .chunks(DRAWS.div_ceil(2))
+            .map(|chunk| {
+                scope.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|(i, s, sc, out)| {
+                            let o = bench(&[
+                                "run",
+                                sc.to_str().unwrap(),
+                                "--sim-time",
+                                "--quiet",
+                                "--out",
+                                out.to_str().unwrap(),
+                            ]);
+                            assert!(o.status.code().is_some(), "{}", text(&o));
+                            (*i, s.clone(), summary(out)["metrics"].clone())
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        halves.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    let worst = |name: &str| {
+        results
+            .iter()
+            .map(|(_, _, m)| m[name]["value"].as_f64().unwrap_or(f64::INFINITY))
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    eprintln!(
+        "{DRAWS} draws: settling max {:.3} s, overshoot max {:.2} %, steady-state error max {:.2} %",
+        worst("settling_s_max"),
+        worst("overshoot_pct_max"),
+        worst("steady_state_err_max")
+    );
+    let failed: Vec<_> = results
+        .iter()
+        .filter(|(_, _, m)| {
+            m.as_object()
+                .unwrap()
+                .values()
+                .any(|v| v["pass"] != serde_json::Value::Bool(true))
+        })
+        .map(|(i, s, m)| format!("draw {i} scales {s:?}: {m}"))
+        .collect();
+    assert!(
+        failed.is_empty(),
+        "{} draws failed:\n{}",
+        failed.len(),
+        failed.join("\n")
+    );
+}
