@@ -51,8 +51,8 @@ pub enum Segment {
         /// Start, s.
         t_s: f64,
         /// Reference from then on, rad (or the reference's own unit, e.g.
-        /// g for the autopilot's normal acceleration: `value` is an alias).
-        #[serde(alias = "value")]
+        /// g for the autopilot's normal acceleration: `value_g` is an alias).
+        #[serde(alias = "value_g")]
         value_rad: f64,
     },
     /// A linear chirp from `t_s` for `duration_s`, then `offset_rad`.

@@ -522,3 +522,47 @@ fn autopilot_robust_to_25_percent_moment_uncertainty() {
         failed.join("\n")
     );
 }
+
+/// Comparison (issue 5's autopilot-compare): the flight of autopilot-steps
+/// with the paper's law (26), hard switching at the middle of each overlap,
+/// and naive linear interpolation of K and L. All three must fly stably
+/// within the scenario's bounds; the figures are printed side by side. (On
+/// this flight the three are within a few hundredths of a second of each
+/// other: the local designs are close to one another, and the Q_i of law
+/// (26) are Lyapunov stand-ins until LMI (24) is solved.)
+#[test]
+fn autopilot_schedules_compared() {
+    let base = std::fs::read_to_string(root().join("scenarios/autopilot-steps.toml")).unwrap();
+    let line = "schedule = \"interpolate\"                   # law (26)";
+    assert!(base.contains(line));
+    let dir = tempfile::tempdir().unwrap();
+    let mut rows = Vec::new();
+    for schedule in ["interpolate", "hard_switch", "linear"] {
+        let sc = dir.path().join(format!("{schedule}.toml"));
+        std::fs::write(
+            &sc,
+            base.replace(line, &format!("schedule = \"{schedule}\"")),
+        )
+        .unwrap();
+        let out = dir.path().join(schedule);
+        let o = bench(&[
+            "run",
+            sc.to_str().unwrap(),
+            "--sim-time",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{schedule}: {}", text(&o));
+        let m = summary(&out)["metrics"].clone();
+        let v = |n: &str| m[n]["value"].as_f64().unwrap_or(f64::NAN);
+        rows.push(format!(
+            "{schedule:<12} settling {:.3} s  overshoot {:.2} %  steady-state error {:.2} %",
+            v("settling_s_max"),
+            v("overshoot_pct_max"),
+            v("steady_state_err_max")
+        ));
+        assert_eq!(m["stable"]["value"], 1.0, "{schedule}");
+    }
+    eprintln!("{}", rows.join("\n"));
+}
