@@ -127,6 +127,19 @@ fn design_matches_scipy_and_python_control_and_meets_table1() {
     );
     let s = summary(d.path());
     assert_eq!(s["requirements_met"], true, "{s}");
+    // Defs. 1–2 on the frozen-Mach sweep: the neighbourhoods cover Mach
+    // 1.5–3 and every pair of neighbours overlaps between their points.
+    assert_eq!(s["covering"]["covers_envelope"], true, "{}", s["covering"]);
+    let ov = s["overlaps_mach"].as_array().unwrap();
+    assert_eq!(ov.len(), 3);
+    for (i, o) in ov.iter().enumerate() {
+        let (b, c) = (o[0].as_f64().unwrap(), o[1].as_f64().unwrap());
+        let m = [1.5, 1.95, 2.55, 3.0];
+        assert!(
+            m[i] <= b && b < c && c <= m[i + 1],
+            "overlap {i}: [{b}, {c}]"
+        );
+    }
     // The paper's Table 1 requirements and Table 2 ranges (ε 0.55–0.58, GM
     // 13.7–15.1 dB, PM 73–75°), with the slack the reference notes found
     // feasible with these weights (ε_max 0.54–0.57).

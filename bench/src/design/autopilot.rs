@@ -14,8 +14,9 @@
 //! u_s = K (x̂ − N_x r) (2-DOF; N_x: the steady state of the shaped plant
 //! with η = r), i.e. the paper's Table 1 criteria.
 //!
-//! Not computed here yet (issue 5's later items): the LMI certificate (8)/(24),
-//! the stability-performance covering and the rate bound (41).
+//! The stability-performance covering (Defs. 1–2) is swept on frozen Mach
+//! ([`covering`]). Not computed here yet: the LMI certificate (8)/(24) and
+//! the rate bound (41).
 
 use std::path::Path;
 
@@ -45,6 +46,10 @@ pub struct AutopilotDesignConfig {
     pub max_overshoot_pct: f64,
     /// Step-response window, s.
     pub step_window_s: f64,
+    /// Level of the covering's neighbourhoods U_i (margin b).
+    pub covering_min_margin: f64,
+    /// Mach step of the covering sweep.
+    pub covering_step: f64,
     /// Margin grid start, rad/s.
     pub margin_w_min: f64,
     /// Margin grid end, rad/s.
@@ -109,6 +114,8 @@ impl AutopilotDesignConfig {
         pos("max_overshoot_pct", c.max_overshoot_pct)?;
         pos("step_window_s", c.step_window_s)?;
         pos("margin_w_min", c.margin_w_min)?;
+        pos("covering_min_margin", c.covering_min_margin)?;
+        pos("covering_step", c.covering_step)?;
         if !(c.margin_w_max > c.margin_w_min && c.margin_w_max.is_finite()) {
             return Err(cfg_err("margin_w_max", "must be finite and > margin_w_min"));
         }
@@ -297,6 +304,107 @@ pub fn design_point(
     Ok(pd)
 }
 
+/// The stability-performance covering (Defs. 1–2) on a frozen-Mach sweep.
+#[derive(Debug, Clone)]
+pub struct Covering {
+    /// Sweep Mach values.
+    pub mach: Vec<f64>,
+    /// b(G_s(ρ), C_i) per point i and sweep value (0 where C_i does not stabilise).
+    pub margin: Vec<Vec<f64>>,
+    /// U_i = [lo, hi].
+    pub u: Vec<[f64; 2]>,
+    /// γ_i = 1 / min b over U_i.
+    pub gamma: Vec<f64>,
+    /// [b_i, c_i] = U_i ∩ U_{i+1} ∩ [M_i, M_{i+1}] (None if empty).
+    pub overlaps: Vec<Option<[f64; 2]>>,
+    /// Γ ⊂ ∪ U_i on the sweep?
+    pub covers: bool,
+}
+
+/// Sweep frozen Mach: at each ρ, the plant G(ρ) shaped with C_i's own
+/// weights, closed with C_i's K∞ (observer form), margin by the H∞ norm of
+/// the four-block loop.
+pub fn covering(
+    model: &AirframeModel,
+    params: &MissileParams,
+    cfg: &AutopilotDesignConfig,
+    designs: &[PointDesign],
+) -> Covering {
+    let m0 = cfg.points[0].mach;
+    let m1 = cfg.points[cfg.points.len() - 1].mach;
+    let n = ((m1 - m0) / cfg.covering_step).round().max(1.0) as usize;
+    let mach: Vec<f64> = (0..=n)
+        .map(|i| m0 + (m1 - m0) * i as f64 / n as f64)
+        .collect();
+    let mut margin = Vec::new();
+    for d in designs {
+        let k = d.ncf.controller(&d.shaped);
+        let row: Vec<f64> = mach
+            .iter()
+            .map(|&m| {
+                let plant = model.linearise(
+                    cfg.alpha_rad,
+                    m,
+                    params.servo.omega_rad_s,
+                    params.servo.zeta,
+                    params.imu.x_a_m,
+                );
+                let gs = shaped_plant(&plant, &d.weights);
+                let cl = controllers::robust::four_block(&gs, &k);
+                match controllers::robust::hinf_norm(&cl, 1e-8) {
+                    Some((h, _)) if h.is_finite() && h > 0.0 => 1.0 / h,
+                    _ => 0.0,
+                }
+            })
+            .collect();
+        margin.push(row);
+    }
+    let mut u = Vec::new();
+    let mut gamma = Vec::new();
+    for (i, d) in designs.iter().enumerate() {
+        let c = mach
+            .iter()
+            .position(|&m| m >= d.weights.mach - 1e-9)
+            .unwrap_or(0);
+        let ok = |j: usize| margin[i][j] >= cfg.covering_min_margin;
+        let (mut lo, mut hi) = (c, c);
+        if ok(c) {
+            while lo > 0 && ok(lo - 1) {
+                lo -= 1;
+            }
+            while hi + 1 < mach.len() && ok(hi + 1) {
+                hi += 1;
+            }
+            u.push([mach[lo], mach[hi]]);
+            let worst = (lo..=hi)
+                .map(|j| margin[i][j])
+                .fold(f64::INFINITY, f64::min);
+            gamma.push(1.0 / worst);
+        } else {
+            u.push([f64::NAN, f64::NAN]);
+            gamma.push(f64::INFINITY);
+        }
+    }
+    let overlaps = (0..designs.len().saturating_sub(1))
+        .map(|i| {
+            let lo = u[i][0].max(u[i + 1][0]).max(designs[i].weights.mach);
+            let hi = u[i][1].min(u[i + 1][1]).min(designs[i + 1].weights.mach);
+            (lo <= hi).then_some([lo, hi])
+        })
+        .collect();
+    let covers = mach
+        .iter()
+        .all(|&m| u.iter().any(|r| r[0] <= m + 1e-9 && m <= r[1] + 1e-9));
+    Covering {
+        mach,
+        margin,
+        u,
+        gamma,
+        overlaps,
+        covers,
+    }
+}
+
 /// Rows of a matrix, for JSON.
 fn rows(m: &DMatrix<f64>) -> Value {
     Value::Array(
@@ -431,7 +539,8 @@ pub fn tables(
 
 /// Run the design and write DIR/controller.json, DIR/summary.json, DIR/report.md.
 pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, BenchError> {
-    let (designs, _, _, origin) = compute(cfg)?;
+    let (designs, model, params, origin) = compute(cfg)?;
+    let cov = covering(&model, &params, cfg, &designs);
     std::fs::create_dir_all(out).map_err(|e| BenchError::Io(format!("{}: {e}", out.display())))?;
     let points: Vec<Value> = designs
         .iter()
@@ -501,7 +610,15 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
             "gm_db": PAPER_TABLE2.iter().map(|r| r.1).collect::<Vec<_>>(),
             "pm_deg": PAPER_TABLE2.iter().map(|r| r.2).collect::<Vec<_>>(),
         },
-        "not_computed": ["overlaps_mach", "rate_bound_per_s", "lmi_certificate_ok"],
+        "covering": {
+            "min_margin": cfg.covering_min_margin,
+            "u_mach": cov.u,
+            "gamma": cov.gamma,
+            "covers_envelope": cov.covers,
+        },
+        "overlaps_mach": cov.overlaps,
+        "paper_overlaps_mach": [[1.6, 1.8], [2.1, 2.2], [2.7, 2.8]],
+        "not_computed": ["rate_bound_per_s", "lmi_certificate_ok"],
     });
     let write = |name: &str, text: String| {
         std::fs::write(out.join(name), text)
@@ -510,7 +627,22 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
     let pretty = |v: &Value| serde_json::to_string_pretty(v).unwrap_or_default();
     write("controller.json", pretty(&controller))?;
     write("summary.json", pretty(&summary))?;
-    write("report.md", report(cfg, &designs))?;
+    let mut rep = report(cfg, &designs);
+    rep.push_str(&format!(
+        "\nCovering (frozen-Mach sweep, step {}, U_i where b(G_s(ρ), C_i) ≥ {}):\n\n| point | U_i (Mach) | γ_i |\n|---|---|---|\n",
+        cfg.covering_step, cfg.covering_min_margin
+    ));
+    for (i, d) in designs.iter().enumerate() {
+        rep.push_str(&format!(
+            "| {} | [{:.2}, {:.2}] | {:.3} |\n",
+            d.weights.name, cov.u[i][0], cov.u[i][1], cov.gamma[i]
+        ));
+    }
+    rep.push_str(&format!(
+        "\nOverlaps U_i ∩ U_(i+1) ∩ [M_i, M_(i+1)]: {:?} (paper's Table 4: [1.6, 1.8], [2.1, 2.2], [2.7, 2.8]); envelope covered: {}.\n",
+        cov.overlaps, cov.covers
+    ));
+    write("report.md", rep)?;
     Ok(designs)
 }
 
@@ -562,8 +694,8 @@ fn report(cfg: &AutopilotDesignConfig, designs: &[PointDesign]) -> String {
         ));
     }
     s.push_str(
-        "\nNot computed yet: the LMI certificate of eqs. (8)/(24), the stability-performance \
-         covering (Defs. 1–2) and the scheduling-rate bound (41).\n",
+        "\nNot computed yet: the LMI certificate of eqs. (8)/(24) and the scheduling-rate \
+         bound (41).\n",
     );
     s
 }
