@@ -11,10 +11,11 @@ use drivers::devices::mivida::{
     MividaAccelDriver, MividaPmaConfig, MividaPmaDriver, MividaShakerDriver,
 };
 use drivers::devices::{
-    AccelerometerDriver, DeviceDriver, FinServoDriver, RobotDriveDriver, RobotPoseDriver,
-    RobotSteerDriver,
+    AccelerometerDriver, DeviceDriver, FinServoDriver, MissileAirDataDriver, MissileImuDriver,
+    RobotDriveDriver, RobotPoseDriver, RobotSteerDriver,
 };
 use plant_emulators::fin_rig::{FinRig, FinRigConfig, FinRigParams};
+use plant_emulators::missile::{MissileConfig, MissileParams, MissileWorld};
 use plant_emulators::mivida::{MividaConfig, MividaParams, MividaPlatform};
 use plant_emulators::robot::{RobotConfig, RobotParams, RobotWorld};
 use serde::de::DeserializeOwned;
@@ -64,6 +65,8 @@ pub fn drivers(sc: &LoadedScenario) -> Result<Vec<Box<dyn DeviceDriver>>, BenchE
             "robot_drive" => v.push(Box::new(RobotDriveDriver::new(&d.name))),
             "robot_steer" => v.push(Box::new(RobotSteerDriver::new(&d.name))),
             "robot_pose" => v.push(Box::new(RobotPoseDriver::new(&d.name))),
+            "missile_imu" => v.push(Box::new(MissileImuDriver::new(&d.name))),
+            "missile_air_data" => v.push(Box::new(MissileAirDataDriver::new(&d.name))),
             // A bad geometry is reported by `controller` and `emulator` (mivida_pma_config).
             "mivida_pmas" => {
                 if let Ok(d) = mivida_pma_config(sc).and_then(|cfg| {
@@ -127,6 +130,12 @@ pub fn dbc_senders(sc: &LoadedScenario) -> Vec<&'static str> {
         if sc.has_device(kind) {
             s.push(node);
         }
+    }
+    if sc.has_device("missile_imu") {
+        s.push("MissileImu");
+    }
+    if sc.has_device("missile_air_data") {
+        s.push("MissileAirData");
     }
     if sc.has_device("mivida_pmas") {
         s.extend([
@@ -194,6 +203,7 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
                 })?;
             Ok(Box::new(c))
         }
+        "autopilot" => autopilot(sc).map(|c| Box::new(c) as Box<dyn Controller>),
         "zero" => {
             if sc.has_device("mivida_pmas") {
                 mivida_pma_config(sc)?;
@@ -208,10 +218,70 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             Ok(Box::new(controllers::zero::ZeroController::new(names)))
         }
         other => Err(BenchError::Scenario(format!(
-            "{}: controller.kind: unknown controller '{other}' (known: fin_position, robot_tracking, robot_regulation, zero)",
+            "{}: controller.kind: unknown controller '{other}' (known: fin_position, autopilot, robot_tracking, robot_regulation, zero)",
             sc.origin
         ))),
     }
+}
+
+/// `[controller.params]` of the autopilot.
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AutopilotScenarioParams {
+    /// Design configuration TOML (default: the built-in designs/autopilot.toml).
+    #[serde(default)]
+    design: Option<String>,
+    /// Gain law: interpolate (26), hard_switch, linear.
+    schedule: controllers::autopilot::Schedule,
+    /// Overlaps [b_i, c_i] of neighbouring design points' neighbourhoods, Mach.
+    overlaps_mach: Vec<[f64; 2]>,
+    /// Fin command limit, rad.
+    max_fin_rad: f64,
+    /// Mach step of the run-time plant table.
+    plant_grid_step: f64,
+    /// Time of the expected disturbance (the emulator's wind step), s: the
+    /// controller reports the recovery time after it.
+    #[serde(default)]
+    disturbance_t_s: Option<f64>,
+    /// Recovery band of |η − r|, g. Default 0.5.
+    #[serde(default = "default_disturbance_band")]
+    disturbance_band_g: f64,
+}
+
+fn default_disturbance_band() -> f64 {
+    0.5
+}
+
+/// The gain-scheduled autopilot, designed now from its design configuration
+/// (≈ 0.1 s), so that the controller always matches the design code.
+fn autopilot(
+    sc: &LoadedScenario,
+) -> Result<controllers::autopilot::AutopilotController, BenchError> {
+    use crate::design::autopilot::{tables, AutopilotDesignConfig, DEFAULT_CONFIG};
+    let err = |e: String| BenchError::Scenario(format!("{}: [controller.params]: {e}", sc.origin));
+    let p: AutopilotScenarioParams =
+        parse_table(sc, "controller.params", &sc.scenario.controller.params)?;
+    let (text, origin) = match &p.design {
+        Some(path) => (
+            std::fs::read_to_string(path).map_err(|e| err(format!("design = {path}: {e}")))?,
+            path.clone(),
+        ),
+        None => (
+            DEFAULT_CONFIG.to_string(),
+            "builtin:designs/autopilot.toml".to_string(),
+        ),
+    };
+    let cfg = AutopilotDesignConfig::parse(&text, &origin)?;
+    let t = tables(
+        &cfg,
+        p.schedule,
+        &p.overlaps_mach,
+        p.max_fin_rad,
+        p.plant_grid_step,
+        1.0 / sc.scenario.cycle_hz,
+        (p.disturbance_t_s, p.disturbance_band_g),
+    )?;
+    controllers::autopilot::AutopilotController::new(t).map_err(|e| err(e.to_string()))
 }
 
 /// The scenario's reference profile.
@@ -231,6 +301,9 @@ pub fn emulator(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchE
     }
     if sc.has_device("robot_drive") || sc.has_device("robot_steer") || sc.has_device("robot_pose") {
         return robot_world(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
+    }
+    if sc.has_device("missile_imu") || sc.has_device("missile_air_data") {
+        return missile_world(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
     }
     fin_rig(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>))
 }
@@ -278,6 +351,28 @@ pub fn mivida_platform(sc: &LoadedScenario) -> Result<Option<MividaPlatform>, Be
     MividaPlatform::new(cfg)
         .map(Some)
         .map_err(|e| mivida_err(sc, e))
+}
+
+/// The autopilot experiments' world (fin servo, airframe, inertial unit, air data).
+pub fn missile_world(sc: &LoadedScenario) -> Result<Option<MissileWorld>, BenchError> {
+    let emulate_servo = sc.is_emulated("fin_servo");
+    let emulate_imu = sc.is_emulated("missile_imu");
+    let emulate_air_data = sc.is_emulated("missile_air_data");
+    if !emulate_servo && !emulate_imu && !emulate_air_data {
+        return Ok(None);
+    }
+    let params: MissileParams = parse_table(sc, "emulator", &sc.scenario.emulator)?;
+    let cfg = MissileConfig {
+        params,
+        emulate_servo,
+        emulate_imu,
+        emulate_air_data,
+        cycle_s: 1.0 / sc.scenario.cycle_hz,
+        seed: sc.scenario.seed,
+    };
+    MissileWorld::new(cfg)
+        .map(Some)
+        .map_err(|e| BenchError::Scenario(format!("{}: [emulator]: {e}", sc.origin)))
 }
 
 /// The fin-servo experiment's rig (fin servo and accelerometer on one fin).

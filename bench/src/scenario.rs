@@ -31,6 +31,22 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         "robot-regulation",
         include_str!("../../scenarios/robot-regulation.toml"),
     ),
+    (
+        "autopilot-open-loop",
+        include_str!("../../scenarios/autopilot-open-loop.toml"),
+    ),
+    (
+        "autopilot-steps",
+        include_str!("../../scenarios/autopilot-steps.toml"),
+    ),
+    (
+        "autopilot-wind",
+        include_str!("../../scenarios/autopilot-wind.toml"),
+    ),
+    (
+        "autopilot-robust",
+        include_str!("../../scenarios/autopilot-robust.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.
@@ -306,6 +322,7 @@ pub fn parse(text: &str, file: &str) -> Result<LoadedScenario, ScenarioError> {
         // platform's six PMA nodes as one device (their currents share frames).
         // robot_drive, robot_steer, robot_pose: the car-like robot's drive-wheel
         // motor, steering motor and pose sensor.
+        // missile_imu / missile_air_data: the autopilot's inertial unit and air-data nodes.
         const KINDS: &[&str] = &[
             "fin_servo",
             "accelerometer",
@@ -315,6 +332,8 @@ pub fn parse(text: &str, file: &str) -> Result<LoadedScenario, ScenarioError> {
             "robot_drive",
             "robot_steer",
             "robot_pose",
+            "missile_imu",
+            "missile_air_data",
         ];
         if !KINDS.contains(&d.kind.as_str()) {
             return Err(invalid(

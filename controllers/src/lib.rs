@@ -4,21 +4,26 @@
 //! [`Controller::state_names`] and friends; it never sees a frame, a transport
 //! or a device type, and cannot tell whether its plant is emulated.
 //!
+//! - [`autopilot`]: the gain-scheduled observer-based pitch autopilot (eq. (5), law (26)).
 //! - [`fin_position`]: the fin position loop (feedforward + PI with anti-windup).
 //! - [`excitation`]: open-loop periodic excitation (multisine tables) for identification.
 //! - [`reference`]: reference profiles from the scenario (steps, chirps, holds).
 //! - [`robot`]: near-optimal tracking and regulation of a car-like robot (chained form).
 //! - [`zero`]: the open-loop controller (zero on every command slot).
 //! - [`metrics`]: step and tracking metrics of recorded signals.
+//! - [`robust`]: offline robust design (Riccati, H∞ norm, Glover–McFarlane).
 // Link the system OpenBLAS that clarabel's SDP cones need.
 extern crate openblas_src;
 
+pub mod autopilot;
 pub mod excitation;
 pub mod fin_position;
 pub mod metrics;
 pub mod params;
 pub mod reference;
 pub mod robot;
+pub mod robust;
+pub mod step_tracker;
 pub mod zero;
 
 pub use fin_position::{FinPositionController, FinPositionParams};

@@ -9,6 +9,8 @@
 //!   command watchdog.
 //! - [`mivida`]: the MIVIDA platform (payload on mounts, six PMAs, payload
 //!   accelerometer, inertial shaker), its linearised model and exact FRFs.
+//! - [`missile`]: the pitch-axis missile airframe with fin servo, inertial
+//!   unit and air data (the autopilot scenarios).
 //!
 //! - [`robot`]: the car-like robot (kinematics (83)), its drive and steering
 //!   motors and pose sensor.
@@ -18,6 +20,7 @@
 pub mod accelerometer;
 pub mod fin_rig;
 pub mod fin_servo;
+pub mod missile;
 pub mod mivida;
 pub mod params;
 pub mod robot;

@@ -15,12 +15,14 @@
 
 mod accelerometer;
 mod fin_servo;
+pub mod missile;
 pub mod mivida;
 mod robot;
 mod sync_master;
 
 pub use accelerometer::AccelerometerDriver;
 pub use fin_servo::FinServoDriver;
+pub use missile::{MissileAirDataDriver, MissileImuDriver};
 pub use mivida::{MividaAccelDriver, MividaPmaDriver};
 pub use robot::{RobotDriveDriver, RobotPoseDriver, RobotSteerDriver};
 pub use sync_master::SyncMaster;
