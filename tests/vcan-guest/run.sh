@@ -86,7 +86,7 @@ TIMES+=("static bench build: $(since "$t") s")
 # ------------------------------------------------------------------ reference
 # Scenarios flown in the guest (each also on the simulated bus in virtual
 # time as its reference) and the identification run.
-SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo}"
+SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo autopilot-steps robot-state-feedback}"
 IDENTIFY_ARGS="--sim-time --amplitude 3 --band-gain 10:40:0.1 --periods 8 --transient 2"
 t=$(now)
 for sc in $SCENARIOS; do
