@@ -354,6 +354,8 @@ async fn run_inner(
     let drivers = graph::drivers(&sc)?;
     let controller = match controller {
         Some(c) => c,
+        // The emulator side alone never runs the law: do not build (or design) it.
+        None if !run_ctrl => Box::new(controllers::zero::ZeroController::new(Vec::new())),
         None => graph::controller(&sc)?,
     };
     let reference = graph::reference(&sc)?;

@@ -85,9 +85,12 @@ TIMES+=("static bench build: $(since "$t") s")
 
 # ------------------------------------------------------------------ reference
 # Scenarios flown in the guest (each also on the simulated bus in virtual
-# time as its reference) and the identification run.
-SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo autopilot-steps robot-state-feedback}"
-IDENTIFY_ARGS="--sim-time --amplitude 3 --band-gain 10:40:0.1 --periods 8 --transient 2"
+# time as its reference) and the identification run. Not autopilot-steps:
+# its airframe and servo physics take ≈ 1 ms of host CPU per 1 ms cycle and
+# its start-up design ≈ 0.25 s, which under TCG did not reach the first
+# cycle within 65 s (measured 2026-12-14).
+SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo robot-state-feedback}"
+IDENTIFY_ARGS="--sim-time --amplitude 2.5 --band-gain 10:40:0.1 --periods 8 --transient 2"
 t=$(now)
 for sc in $SCENARIOS; do
     log "reference: bench run $sc --bus sim --sim-time --duration $D"
