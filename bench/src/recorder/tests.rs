@@ -500,3 +500,22 @@ fn candump_export_round_trips() {
     assert!(text.contains("20000004#"));
     assert!(text.contains("300##1"));
 }
+
+/// An uncompressed record is unchunked (the writer's memory then stays flat over
+/// a long run: no chunk index per flush), a compressed one chunked.
+#[test]
+fn uncompressed_records_are_unchunked() {
+    for (compression, chunked) in [(None, false), (Some(Compression::Lz4), true)] {
+        let dir = tempfile::tempdir().unwrap();
+        let (path, stats) = chunked_file(dir.path(), compression);
+        let buf = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&buf).unwrap().unwrap();
+        assert_eq!(
+            !summary.chunk_indexes.is_empty(),
+            chunked,
+            "{compression:?}"
+        );
+        let total: u64 = stats.messages_per_channel.values().sum();
+        assert_eq!(count_all(&path), total);
+    }
+}

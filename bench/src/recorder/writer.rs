@@ -1,4 +1,4 @@
-//! The writer thread: drains the rings, encodes JSON, writes chunked MCAP
+//! The writer thread: drains the rings, encodes JSON, writes MCAP (chunked when compressed)
 //! and flushes it every `flush_interval_ms`.
 
 use std::borrow::Cow;
@@ -95,7 +95,15 @@ impl RecordWriter {
                 env!("CARGO_PKG_VERSION"),
                 mcap::LIBRARY_IDENTIFIER
             ))
-            .chunk_size(Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE));
+            .chunk_size(Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE))
+            // Uncompressed records are written unchunked: the `mcap` writer keeps one
+            // chunk index (a few hundred bytes) in memory for every chunk until the
+            // summary is written, and a flush every 50 ms closes a chunk, which made a
+            // 1-hour soak grow by ≈ 20 MB (docs/soak.md). Unchunked messages go
+            // straight to the file: memory stays flat and a killed run's file is
+            // readable up to its last flush, as before. Compression needs chunks, so
+            // a compressed record keeps them and its index grows with the run.
+            .use_chunks(cfg.compression.is_some());
         let mut mcap = opts
             .create(BufWriter::with_capacity(1 << 20, file))
             .map_err(|e| RecorderError::mcap(&path, e))?;
