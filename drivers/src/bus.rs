@@ -1,7 +1,45 @@
 //! The one bus abstraction every node uses: a node never knows which backend carries it.
 
 use crate::frame::{CanFrame, RxFrame};
+use crate::transport::udp::wire::WireError;
+use std::net::IpAddr;
+use std::sync::Arc;
 use thiserror::Error;
+
+/// A bus's name inside an error: shared, so that building an error on the
+/// receive or send path (a hostile datagram, a full queue) does not allocate.
+pub type BusName = Arc<str>;
+
+/// Why a received frame or datagram was refused. Plain data, no heap: a flood
+/// of bad datagrams must not allocate on the real-time thread.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum MalformedReason {
+    /// The datagram is not a python-can `udp_multicast` frame (names the field).
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    /// A datagram from another host on a host-only UDP bus.
+    #[error(
+        "datagram from {} refused: the bus is host-only (udp:…:lan accepts other hosts)",
+        sender(.from)
+    )]
+    ForeignSender {
+        /// The sender's address, when the kernel gave one.
+        from: Option<IpAddr>,
+    },
+    /// A datagram longer than the receive buffer.
+    #[error("datagram longer than {limit_bytes} bytes")]
+    Oversize {
+        /// The receive buffer's length, bytes.
+        limit_bytes: usize,
+    },
+    /// A kernel read that is not a CAN frame.
+    #[error("{0}")]
+    Kernel(&'static str),
+}
+
+fn sender(from: &Option<IpAddr>) -> String {
+    from.map_or_else(|| "an unknown address".to_string(), |ip| ip.to_string())
+}
 
 /// Errors a transport reports. Each names the bus and, where it applies, the frame.
 #[derive(Debug, Error)]
@@ -23,23 +61,26 @@ pub enum BusError {
     /// The frame does not fit the bus (FD frame on a classic socket, etc.).
     #[error("bus '{bus}': frame 0x{id:X} rejected: {reason}")]
     Rejected {
-        bus: String,
+        bus: BusName,
         id: u32,
         reason: String,
     },
     /// A malformed frame arrived (bad wire encoding on the UDP bus, truncated read).
     #[error("bus '{bus}': malformed frame received: {reason}")]
-    Malformed { bus: String, reason: String },
+    Malformed {
+        bus: BusName,
+        reason: MalformedReason,
+    },
     /// The transmit queue is full (ENOBUFS on SocketCAN, full ring on the simulated bus).
     #[error("bus '{bus}': transmit queue full, frame 0x{id:X} not sent")]
-    TxQueueFull { bus: String, id: u32 },
+    TxQueueFull { bus: BusName, id: u32 },
     /// The controller is bus-off (simulated fault confinement or a kernel error frame).
     #[error("bus '{bus}': node is bus-off")]
-    BusOff { bus: String },
+    BusOff { bus: BusName },
     /// Any other I/O error from the operating system.
     #[error("bus '{bus}': {context}: {source}")]
     Io {
-        bus: String,
+        bus: BusName,
         context: &'static str,
         source: std::io::Error,
     },

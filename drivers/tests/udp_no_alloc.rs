@@ -82,3 +82,42 @@ fn send_and_recv_do_not_allocate() {
         "{allocs} allocations in 200 send/recv_until rounds"
     );
 }
+
+/// A flood of bad datagrams (anyone on the group can send them) is reported
+/// without allocating: the error carries a shared bus name and a plain reason.
+#[test]
+fn malformed_datagrams_do_not_allocate() {
+    let pid = std::process::id();
+    let group = Ipv4Addr::new(239, 74, (pid % 251) as u8, 151);
+    let port = 30_000 + (pid % 20_000) as u16 + 31;
+    let config = UdpConfig::default_ipv4().with_group_port(IpAddr::V4(group), port);
+    let mut b = UdpBus::open(config).unwrap();
+    let raw = std::net::UdpSocket::bind("0.0.0.0:0").unwrap();
+    let bad: [&[u8]; 3] = [
+        b"not msgpack",
+        &[0x81, 0xa3, b'd', b'l', b'c'],
+        &[0x80, 0, 0],
+    ];
+    // Warm up.
+    raw.send_to(bad[0], (group, port)).unwrap();
+    assert!(b.recv_until(b.now_ns() + 1_000_000_000).is_err());
+
+    ON.with(|c| c.set(true));
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let mut reported = 0usize;
+    for i in 0..200 {
+        raw.send_to(bad[i % bad.len()], (group, port)).unwrap();
+        if let Err(drivers::bus::BusError::Malformed { .. }) =
+            b.recv_until(b.now_ns() + 1_000_000_000)
+        {
+            reported += 1;
+        }
+    }
+    let allocs = ALLOCS.load(Ordering::Relaxed) - before;
+    ON.with(|c| c.set(false));
+    assert_eq!(reported, 200);
+    assert_eq!(
+        allocs, 0,
+        "{allocs} allocations for 200 malformed datagrams"
+    );
+}

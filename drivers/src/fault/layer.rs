@@ -154,6 +154,8 @@ enum Verdict {
 /// [`FaultAction::KernelError`] (`fault_index` [`EXTERNAL_FAULT_INDEX`]).
 pub struct FaultLayer<B: CanBus> {
     inner: B,
+    /// The inner bus's description, made once: errors on the send path share it.
+    name: crate::bus::BusName,
     cfg: FaultLayerConfig,
     faults: Vec<Active>,
     held_tx: Vec<Held>,
@@ -287,6 +289,7 @@ impl<B: CanBus> FaultLayer<B> {
             .any(|f| f.kind == FaultKind::Stale && !f.delegated);
         let stale_cap = if track_stale { STALE_ID_CAPACITY } else { 0 };
         Ok(FaultLayer {
+            name: inner.describe().into(),
             inner,
             cfg,
             faults,
@@ -909,7 +912,7 @@ impl<B: CanBus> CanBus for FaultLayer<B> {
         match self.apply(&mut rx, now, true) {
             Verdict::Consumed => Ok(()),
             Verdict::Refused => Err(BusError::BusOff {
-                bus: self.inner.describe(),
+                bus: self.name.clone(),
             }),
             Verdict::Pass { dup } => {
                 self.send_inner(&rx.frame, now)?;

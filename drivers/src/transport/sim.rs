@@ -49,7 +49,7 @@
 //! log are allocated when the bus and its ports are created and are bounded
 //! (overflows are counted in [`SimStats`]).
 
-use crate::bus::{BusError, CanBus};
+use crate::bus::{BusError, BusName, CanBus};
 use crate::clock;
 use crate::frame::{CanFrame, RxFrame, TimestampSource, MAX_STANDARD_ID};
 use crate::node::{BusNode, Outbox};
@@ -404,7 +404,7 @@ impl TxQueue {
 }
 
 struct PortState {
-    name: String,
+    name: BusName,
     open: bool,
     tx: TxQueue,
     rx: VecDeque<RxFrame>,
@@ -1195,7 +1195,7 @@ impl SimBus {
         let mut core = self.shared.core.lock();
         let cap = core.tx_queue_len;
         core.ports.push(PortState {
-            name: name.to_string(),
+            name: name.into(),
             open: true,
             tx: TxQueue::new(cap),
             rx: VecDeque::with_capacity(SIM_RX_QUEUE_LEN),
@@ -1214,7 +1214,7 @@ impl SimBus {
             shared: self.shared.clone(),
             index,
             clock: core.clock,
-            label: format!("sim:{name}"),
+            label: format!("sim:{name}").into(),
             describe,
         }
     }
@@ -1352,14 +1352,14 @@ pub struct SimPort {
     index: usize,
     clock: SimClock,
     /// `sim:<name>`, for error messages.
-    label: String,
+    label: BusName,
     describe: String,
 }
 
 impl SimPort {
     /// The port's name on the bus.
     pub fn name(&self) -> String {
-        self.shared.core.lock().ports[self.index].name.clone()
+        self.shared.core.lock().ports[self.index].name.to_string()
     }
 
     /// This port's error counters and state (ISO 11898-1 fault confinement).
@@ -1389,7 +1389,7 @@ impl SimPort {
         self.shared.core.lock().ports[self.index].rx.len()
     }
 
-    fn bus_name(&self) -> String {
+    fn bus_name(&self) -> BusName {
         self.label.clone()
     }
 

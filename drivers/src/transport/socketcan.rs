@@ -22,7 +22,7 @@
 //! Own transmissions are not received (CAN_RAW_RECV_OWN_MSGS off, the kernel
 //! default); other sockets on the host see them (CAN_RAW_LOOPBACK on).
 
-use crate::bus::{BusError, CanBus};
+use crate::bus::{BusError, BusName, CanBus, MalformedReason};
 use crate::clock;
 use crate::frame::{CanFrame, RxFrame, MAX_CLASSIC_LEN, MAX_DATA_LEN};
 use crate::transport::udp::sysio;
@@ -87,7 +87,7 @@ impl Sock {
 pub struct KernelCan {
     sock: Sock,
     iface: String,
-    name: String,
+    name: BusName,
     fd_enabled: bool,
 }
 
@@ -144,7 +144,7 @@ impl KernelCan {
                     iface: iface.to_string(),
                 },
                 _ => BusError::Io {
-                    bus: name,
+                    bus: name.as_str().into(),
                     context: "socket(AF_CAN, SOCK_RAW, CAN_RAW)",
                     source: e,
                 },
@@ -156,7 +156,7 @@ impl KernelCan {
                 source: e,
             },
             _ => BusError::Io {
-                bus: name.clone(),
+                bus: name.as_str().into(),
                 context: "open and bind CAN_RAW socket",
                 source: e,
             },
@@ -169,7 +169,7 @@ impl KernelCan {
         let io = |context: &'static str| {
             let name = name.clone();
             move |source: std::io::Error| BusError::Io {
-                bus: name,
+                bus: name.as_str().into(),
                 context,
                 source,
             }
@@ -198,7 +198,7 @@ impl KernelCan {
         Ok(KernelCan {
             sock,
             iface: iface.to_string(),
-            name,
+            name: name.into(),
             fd_enabled: config.fd,
         })
     }
@@ -376,7 +376,7 @@ impl CanBus for KernelCan {
                     }
                     .map_err(|why| BusError::Malformed {
                         bus: self.name.clone(),
-                        reason: why.to_string(),
+                        reason: MalformedReason::Kernel(why),
                     })?;
                     return Ok(Some(RxFrame {
                         frame,
@@ -426,7 +426,7 @@ impl CanBus for KernelCan {
     }
 
     fn describe(&self) -> String {
-        self.name.clone()
+        self.name.to_string()
     }
 }
 

@@ -44,7 +44,7 @@
 //! does not shift the monotonic stamps. Without the control message the host
 //! clocks are read after `recvmsg` ([`Host`](crate::frame::TimestampSource::Host)).
 
-use crate::bus::{BusError, CanBus};
+use crate::bus::{BusError, BusName, CanBus, MalformedReason};
 use crate::clock;
 use crate::frame::{CanFrame, RxFrame};
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr};
@@ -133,7 +133,7 @@ pub struct UdpBus {
     own: SockAddr,
     /// With `host_only`: this host's addresses when the bus opened.
     local_addrs: Option<Vec<IpAddr>>,
-    name: String,
+    name: BusName,
     rx_buf: Box<[u8; RX_BUFFER_LEN]>,
     tx_buf: [u8; wire::MAX_ENCODED_LEN],
 }
@@ -159,14 +159,14 @@ impl UdpBus {
         let io = |context: &'static str| {
             let name = name.clone();
             move |source: std::io::Error| BusError::Io {
-                bus: name,
+                bus: name.as_str().into(),
                 context,
                 source,
             }
         };
         if !config.group.is_multicast() {
             return Err(BusError::Io {
-                bus: name.clone(),
+                bus: name.as_str().into(),
                 context: "group address",
                 source: std::io::Error::new(
                     std::io::ErrorKind::InvalidInput,
@@ -302,7 +302,7 @@ impl UdpBus {
             tx,
             own,
             local_addrs,
-            name,
+            name: name.into(),
             rx_buf: Box::new([0u8; RX_BUFFER_LEN]),
             tx_buf: [0u8; wire::MAX_ENCODED_LEN],
         })
@@ -362,26 +362,23 @@ impl CanBus for UdpBus {
                     }
                     let from = src.socket_addr().map(|a| a.ip());
                     if !source_allowed(self.local_addrs.as_deref(), from) {
-                        {
-                            return Err(BusError::Malformed {
-                                bus: self.name.clone(),
-                                reason: format!(
-                                    "datagram from {} refused: the bus is host-only (udp:…:lan accepts other hosts)",
-                                    from.map_or("an unknown address".to_string(), |ip| ip.to_string())
-                                ),
-                            });
-                        }
+                        return Err(BusError::Malformed {
+                            bus: self.name.clone(),
+                            reason: MalformedReason::ForeignSender { from },
+                        });
                     }
                     if d.truncated {
                         return Err(BusError::Malformed {
                             bus: self.name.clone(),
-                            reason: format!("datagram longer than {RX_BUFFER_LEN} bytes"),
+                            reason: MalformedReason::Oversize {
+                                limit_bytes: RX_BUFFER_LEN,
+                            },
                         });
                     }
                     let frame =
                         wire::decode(&self.rx_buf[..d.len]).map_err(|e| BusError::Malformed {
                             bus: self.name.clone(),
-                            reason: e.to_string(),
+                            reason: MalformedReason::Wire(e),
                         })?;
                     return Ok(Some(RxFrame {
                         frame,
@@ -425,7 +422,7 @@ impl CanBus for UdpBus {
     }
 
     fn describe(&self) -> String {
-        self.name.clone()
+        self.name.to_string()
     }
 }
 
