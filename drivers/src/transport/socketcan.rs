@@ -53,6 +53,12 @@ pub struct KernelCanConfig {
     pub error_frames: bool,
     /// Other sockets on this host see our frames (CAN_RAW_LOOPBACK). Default on.
     pub loopback: bool,
+    /// Receive buffer asked of the kernel, bytes (SO_RCVBUFFORCE as root, else
+    /// SO_RCVBUF, which the kernel caps at net.core.rmem_max). Default 4 MiB.
+    /// Why: each queued CAN skb costs ≈ 1 kB of the buffer, so the kernel's
+    /// default (≈ 208 kB) holds ≈ 200 frames; a process descheduled for tens of
+    /// ms (the TCG guest, a loaded host) then loses frames at the socket.
+    pub rcvbuf_bytes: usize,
 }
 
 impl Default for KernelCanConfig {
@@ -61,6 +67,7 @@ impl Default for KernelCanConfig {
             fd: false,
             error_frames: true,
             loopback: true,
+            rcvbuf_bytes: 4 << 20,
         }
     }
 }
@@ -115,6 +122,29 @@ fn probe_af_can() -> std::io::Result<()> {
     // SAFETY: `fd` is ours and open.
     unsafe { libc::close(fd) };
     Ok(())
+}
+
+/// Ask for a receive buffer of `bytes`: SO_RCVBUFFORCE (needs CAP_NET_ADMIN,
+/// ignores rmem_max), else SO_RCVBUF (capped by the kernel at rmem_max).
+fn set_rcvbuf(fd: RawFd, bytes: usize) -> std::io::Result<()> {
+    let v: libc::c_int = bytes.min(libc::c_int::MAX as usize / 2) as libc::c_int;
+    let set = |opt: libc::c_int| {
+        // SAFETY: setsockopt(2) on our open descriptor with a c_int option value.
+        unsafe {
+            libc::setsockopt(
+                fd,
+                libc::SOL_SOCKET,
+                opt,
+                (&v as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        }
+    };
+    if set(libc::SO_RCVBUFFORCE) == 0 || set(libc::SO_RCVBUF) == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
 }
 
 /// Does this kernel support CAN_RAW sockets (CONFIG_CAN, CONFIG_CAN_RAW)?
@@ -195,6 +225,7 @@ impl KernelCan {
             Sock::Classic(s) => opts!(s),
             Sock::Fd(s) => opts!(s),
         }
+        set_rcvbuf(sock.raw(), config.rcvbuf_bytes).map_err(io("SO_RCVBUF"))?;
         Ok(KernelCan {
             sock,
             iface: iface.to_string(),
