@@ -8,7 +8,7 @@
 #    and 500 across the vxcan pair, counted at candump;
 # 3. namespaces `ctrl` and `emu` joined by vxcan0 (ctrl) <-> vxcan1 (emu);
 #    runs each scenario of SCENARIOS, emulator side in emu and controller
-#    side in ctrl, with candump -L on vxcan0 capturing everything the
+#    side in ctrl, with candump -r 4194304 -L on vxcan0 capturing everything the
 #    controller saw;
 # 4. with IDENTIFY set, `bench identify $IDENTIFY $IDENTIFY_ARGS` over a vcan.
 #
@@ -54,6 +54,8 @@ step() { # step NAME: prints and records the time since the script started
     echo "guest-test: [$(awk -v a="$T_START" -v b="$t" 'BEGIN{printf "%7.2f", b-a}') s] $*"
     echo "$t $*" >> "$OUT/steps.txt"
 }
+# Smoke-test candumps run with -r 4 MiB (SO_RCVBUFFORCE) like the bench's own
+# sockets (the default queue holds ≈ 200 frames); the run capture below has 32 MB.
 # stop_int PID...: SIGINT (candump flushes and exits on it), SIGKILL after 3 s
 stop_int() {
     for p in "$@"; do kill -INT "$p" 2>/dev/null; done
@@ -90,7 +92,7 @@ step "modules loaded"
 "$IP" link del "$VCAN" 2>/dev/null
 "$IP" link add dev "$VCAN" type vcan || fail "ip link add $VCAN type vcan"
 "$IP" link set "$VCAN" up || fail "ip link set $VCAN up"
-candump -L "$VCAN" > /tmp/smoke-vcan.log &
+candump -r 4194304 -L "$VCAN" > /tmp/smoke-vcan.log &
 p=$!
 sleep 0.5
 # Paced 1 ms apart: an unpaced flood loses frames at candump under TCG.
@@ -125,9 +127,9 @@ step "namespaces $NS_CTRL/$NS_EMU with vxcan0<->vxcan1 up"
 # through a shell function: a function in the background is a subshell, which
 # ignores SIGINT (non-interactive shell) and would leave candump running.
 in_ns() { ns="$1"; shift; "$IP" netns exec "$ns" "$@"; }
-"$IP" netns exec "$NS_EMU" candump -L vxcan1 > /tmp/smoke-vx1.log &
+"$IP" netns exec "$NS_EMU" candump -r 4194304 -L vxcan1 > /tmp/smoke-vx1.log &
 p1=$!
-"$IP" netns exec "$NS_CTRL" candump -L vxcan0 > /tmp/smoke-vx0.log &
+"$IP" netns exec "$NS_CTRL" candump -r 4194304 -L vxcan0 > /tmp/smoke-vx0.log &
 p0=$!
 sleep 0.5
 in_ns "$NS_CTRL" cangen vxcan0 -g 1 -n 500 -I 124 -L 8 -D i || fail "cangen on vxcan0"
@@ -141,9 +143,9 @@ step "vxcan smoke ok ($n_vx1/500)"
 
 # ------------------------------------------------------------------ stand-in (development only)
 if [ "${HILBENCH_STANDIN:-0}" = 1 ]; then
-    "$IP" netns exec "$NS_CTRL" candump -L vxcan0 > "$OUT/candump.log" &
+    "$IP" netns exec "$NS_CTRL" candump -r 4194304 -L vxcan0 > "$OUT/candump.log" &
     CANDUMP_PID=$!
-    "$IP" netns exec "$NS_EMU" candump -L vxcan1 > "$OUT/candump-emu.log" &
+    "$IP" netns exec "$NS_EMU" candump -r 4194304 -L vxcan1 > "$OUT/candump-emu.log" &
     pe=$!
     sleep 0.5
     "$IP" netns exec "$NS_EMU" cangen vxcan1 -g 1 -n 1000 -I 181 -L 8 -D i &
