@@ -6,8 +6,10 @@
 //! - [`clock`]: monotonic and wall clocks, absolute-deadline sleep.
 //! - [`timing`]: CAN frame lengths in bits and their duration on the wire.
 //! - [`fault`]: fault injection between any node and any transport.
+//! - [`canopen`]: CANopen (CiA 301 via canopen-rs, EDS files, CiA 402).
 //! - [`transport`]: the bus backends (simulated bus, UDP host bus, kernel SocketCAN).
 pub mod bus;
+pub mod canopen;
 pub mod clock;
 pub mod devices;
 pub mod fault;

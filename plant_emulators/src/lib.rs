@@ -12,12 +12,16 @@
 //! - [`missile`]: the pitch-axis missile airframe with fin servo, inertial
 //!   unit and air data (the autopilot scenarios).
 //!
+//! - [`canopen`]: CANopen devices (CiA 301 framework on canopen-rs, CiA 402
+//!   drive).
+//!
 //! - [`robot`]: the car-like robot (kinematics (83)), its drive and steering
 //!   motors and pose sensor.
 //!
 //! Emulators use the drivers' protocol and transports; they never see a
 //! controller or the bench.
 pub mod accelerometer;
+pub mod canopen;
 pub mod fin_rig;
 pub mod fin_servo;
 pub mod missile;

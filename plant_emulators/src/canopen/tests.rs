@@ -1,0 +1,306 @@
+//! Protocol-layer tests of the emulated CANopen drive, frame by frame.
+
+use super::*;
+use crate::robot::motor::MotorParams;
+use canopen_rs::sdo::{SdoClient, SdoEvent};
+use canopen_rs::{Address, DataType, NodeId, Value};
+use drivers::canopen::cia402::State;
+use drivers::{BusNode, CanFrame, Outbox, RxFrame, TimestampSource};
+
+const ID: u32 = 5;
+
+fn params() -> DriveParams {
+    DriveParams {
+        motor: MotorParams {
+            tau_s: 0.02,
+            rate_max_radps: 50.0,
+            accel_max_radps2: 2000.0,
+            counts_per_rev: 4096.0,
+        },
+        step_s: 0.001,
+        position_gain_per_s: 60.0,
+    }
+}
+
+struct Bench {
+    dev: CanopenDevice<Cia402Drive>,
+    t_ns: u64,
+    out: Outbox,
+    sdo: SdoClient,
+}
+
+impl Bench {
+    fn new() -> Bench {
+        let mut b = Bench {
+            dev: drive_node("drive", ID, params()).unwrap(),
+            t_ns: 0,
+            out: Outbox::new(),
+            sdo: SdoClient::new(NodeId::new(ID as u8).unwrap()),
+        };
+        b.dev.advance_to(0, &mut b.out);
+        b
+    }
+    fn take(&mut self) -> Vec<CanFrame> {
+        let v = self.out.frames().to_vec();
+        self.out.clear();
+        v
+    }
+    fn advance_ms(&mut self, ms: u64) {
+        for _ in 0..ms {
+            self.t_ns += 1_000_000;
+            self.dev.advance_to(self.t_ns, &mut self.out);
+        }
+    }
+    fn send(&mut self, id: u32, data: &[u8]) -> Vec<CanFrame> {
+        let rx = RxFrame {
+            frame: CanFrame::new(id, data).unwrap(),
+            mono_ns: self.t_ns,
+            wall_ns: self.t_ns,
+            source: TimestampSource::Virtual,
+        };
+        self.dev.on_frame(&rx, &mut self.out);
+        self.take()
+    }
+    fn nmt(&mut self, cs: u8) -> Vec<CanFrame> {
+        self.send(0, &[cs, ID as u8])
+    }
+    fn sync(&mut self) -> Vec<CanFrame> {
+        self.send(0x80, &[])
+    }
+    /// One SDO transaction: Ok(value) or Err(abort code).
+    fn sdo(&mut self, mut req: [u8; 8]) -> Result<Option<Value>, u32> {
+        for _ in 0..64 {
+            let resp = self.send(0x600 + ID, &req);
+            let r = resp
+                .iter()
+                .find(|f| f.id() == 0x580 + ID)
+                .expect("SDO response");
+            let mut p = [0u8; 8];
+            p.copy_from_slice(r.data());
+            match self.sdo.on_response(&p) {
+                SdoEvent::Send(next) => req = next,
+                SdoEvent::Complete(v) => return Ok(v),
+                SdoEvent::Aborted(code) => return Err(code),
+            }
+        }
+        panic!("SDO transaction did not end");
+    }
+    fn read(&mut self, i: u16, s: u8, t: DataType) -> Result<Option<Value>, u32> {
+        let req = self.sdo.read(Address::new(i, s), t);
+        self.sdo(req)
+    }
+    fn write(&mut self, i: u16, s: u8, v: Value) -> Result<Option<Value>, u32> {
+        let req = self.sdo.write(Address::new(i, s), v);
+        self.sdo(req)
+    }
+}
+
+#[test]
+fn boots_and_sends_heartbeats_at_the_0x1017_period() {
+    let mut b = Bench::new();
+    let boot = b.take();
+    assert_eq!(boot.len(), 1);
+    assert_eq!((boot[0].id(), boot[0].data()), (0x705, &[0u8][..]));
+    b.advance_ms(1000);
+    let hb: Vec<_> = b.take().into_iter().filter(|f| f.id() == 0x705).collect();
+    assert_eq!(hb.len(), 10, "100 ms heartbeat over 1 s");
+    assert!(hb.iter().all(|f| f.data() == [0x7F]), "pre-operational");
+}
+
+#[test]
+fn nmt_transitions_and_reset_node() {
+    let mut b = Bench::new();
+    b.take();
+    b.nmt(0x01);
+    assert_eq!(b.dev.nmt_state(), canopen_rs::NmtState::Operational);
+    b.nmt(0x02);
+    assert_eq!(b.dev.nmt_state(), canopen_rs::NmtState::Stopped);
+    // Stopped: SDO is not served.
+    assert!(b.send(0x605, &[0x40, 0, 0x10, 0, 0, 0, 0, 0]).is_empty());
+    b.nmt(0x80);
+    assert_eq!(b.dev.nmt_state(), canopen_rs::NmtState::PreOperational);
+    b.write(0x1017, 0, Value::Unsigned16(250)).unwrap();
+    b.write(0x6065, 0, Value::Unsigned32(7)).unwrap();
+    // Reset communication restores 0x1000..0x1FFF only; reset node everything.
+    let boot = b.nmt(0x82);
+    assert_eq!(
+        boot.iter()
+            .filter(|f| f.id() == 0x705 && f.data() == [0])
+            .count(),
+        1
+    );
+    assert_eq!(
+        b.read(0x1017, 0, DataType::Unsigned16),
+        Ok(Some(Value::Unsigned16(100)))
+    );
+    assert_eq!(
+        b.read(0x6065, 0, DataType::Unsigned32),
+        Ok(Some(Value::Unsigned32(7)))
+    );
+    b.nmt(0x81);
+    assert_eq!(
+        b.read(0x6065, 0, DataType::Unsigned32),
+        Ok(Some(Value::Unsigned32(4096)))
+    );
+    // Commands to another node are ignored.
+    b.send(0, &[0x01, 9]);
+    assert_eq!(b.dev.nmt_state(), canopen_rs::NmtState::PreOperational);
+}
+
+#[test]
+fn sdo_expedited_segmented_and_aborts() {
+    let mut b = Bench::new();
+    assert_eq!(
+        b.read(0x1000, 0, DataType::Unsigned32),
+        Ok(Some(Value::Unsigned32(0x0002_0192)))
+    );
+    // 14 bytes: a segmented upload.
+    match b.read(0x1008, 0, DataType::VisibleString) {
+        Ok(Some(Value::VisibleString(s))) => assert_eq!(s.as_str(), Some("hilbench drive")),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(b.read(0x1234, 0, DataType::Unsigned8), Err(0x0602_0000));
+    assert_eq!(b.write(0x1000, 0, Value::Unsigned32(1)), Err(0x0601_0002));
+    assert_eq!(
+        drivers::canopen::abort_name(0x0601_0002),
+        Some("Attempt to write a read only object")
+    );
+}
+
+#[test]
+fn tpdo_remapped_in_preop_and_mapping_checks() {
+    let mut b = Bench::new();
+    // Too long: 0x1A00 already holds 16 + 32 bits; add 32 + 16 → 96 bits.
+    b.write(0x1A00, 0, Value::Unsigned8(0)).unwrap();
+    b.write(0x1A00, 3, Value::Unsigned32(0x606C_0020)).unwrap();
+    b.write(0x1A00, 4, Value::Unsigned32(0x6077_0010)).unwrap();
+    assert_eq!(b.write(0x1A00, 0, Value::Unsigned8(4)), Err(0x0604_0042));
+    // Not mappable, and absent.
+    assert_eq!(
+        b.write(0x1A00, 1, Value::Unsigned32(0x1018_0120)),
+        Err(0x0604_0041)
+    );
+    assert_eq!(
+        b.write(0x1A00, 1, Value::Unsigned32(0x2222_0020)),
+        Err(0x0602_0000)
+    );
+    // Remap TPDO1 to the velocity actual value alone.
+    b.write(0x1A00, 1, Value::Unsigned32(0x606C_0020)).unwrap();
+    b.write(0x1A00, 0, Value::Unsigned8(1)).unwrap();
+    b.nmt(0x01);
+    // Operational: configuration is refused.
+    assert_eq!(b.write(0x1A00, 0, Value::Unsigned8(0)), Err(0x0800_0022));
+    b.advance_ms(5);
+    let frames = b.sync();
+    let t1 = frames.iter().find(|f| f.id() == 0x185).expect("TPDO1");
+    assert_eq!(t1.len(), 4);
+}
+
+/// Power up over SDO (as BaseNode402 does without PDOs), then CSV over RPDO1.
+#[test]
+fn cia402_power_up_and_csv_target_followed_on_sync() {
+    let mut b = Bench::new();
+    b.nmt(0x01);
+    for cw in [0x06u16, 0x07, 0x0F] {
+        b.write(0x6040, 0, Value::Unsigned16(cw)).unwrap();
+        b.advance_ms(2);
+    }
+    assert_eq!(b.dev.app().state(), State::OperationEnabled);
+    // RPDO1: controlword + target velocity 10 rad/s; applied on the next SYNC only.
+    let mut d = [0u8; 6];
+    d[..2].copy_from_slice(&0x0Fu16.to_le_bytes());
+    d[2..].copy_from_slice(&10_000i32.to_le_bytes());
+    b.send(0x205, &d);
+    b.advance_ms(50);
+    assert!(
+        b.dev.app().rate_radps().abs() < 1e-9,
+        "RPDO applied before SYNC"
+    );
+    let mut last_v = 0;
+    for _ in 0..200 {
+        b.advance_ms(1);
+        for f in b.sync() {
+            if f.id() == 0x285 {
+                last_v = i32::from_le_bytes([f.data()[0], f.data()[1], f.data()[2], f.data()[3]]);
+            }
+        }
+    }
+    // 0.2 s is 10 τ: within 0.1 % of 10 rad/s.
+    assert!(
+        (last_v - 10_000).abs() < 10,
+        "velocity actual {last_v} mrad/s"
+    );
+    assert_eq!(b.dev.stats().rpdos, 1);
+}
+
+#[test]
+fn csp_following_error_faults_with_emcy_and_fault_reset_clears() {
+    let mut b = Bench::new();
+    b.nmt(0x01);
+    b.write(0x6060, 0, Value::Integer8(8)).unwrap();
+    for cw in [0x06u16, 0x07, 0x0F] {
+        b.write(0x6040, 0, Value::Unsigned16(cw)).unwrap();
+        b.advance_ms(2);
+    }
+    // A small step is followed ...
+    b.write(0x607A, 0, Value::Integer32(400)).unwrap();
+    b.advance_ms(300);
+    let pos = b.read(0x6064, 0, DataType::Integer32);
+    assert!(
+        matches!(pos, Ok(Some(Value::Integer32(p))) if (p - 400).abs() <= 2),
+        "{pos:?}"
+    );
+    b.take();
+    // ... a jump of 100 revolutions is not: following error → EMCY 0x8611, fault.
+    // The fault reaction decelerates at 0x6085 (200 rad/s²) from at most 50 rad/s.
+    b.write(0x607A, 0, Value::Integer32(409_600)).unwrap();
+    b.advance_ms(600);
+    let emcy: Vec<_> = b.take().into_iter().filter(|f| f.id() == 0x085).collect();
+    assert_eq!(emcy.len(), 1, "{emcy:?}");
+    assert_eq!(&emcy[0].data()[..2], &0x8611u16.to_le_bytes());
+    assert_eq!(b.dev.app().state(), State::Fault);
+    assert_eq!(
+        b.read(0x603F, 0, DataType::Unsigned16),
+        Ok(Some(Value::Unsigned16(0x8611)))
+    );
+    b.write(0x607A, 0, Value::Integer32(400)).unwrap();
+    b.write(0x6040, 0, Value::Unsigned16(0x80)).unwrap();
+    b.advance_ms(2);
+    assert_eq!(b.dev.app().state(), State::SwitchOnDisabled);
+    let reset: Vec<_> = b.take().into_iter().filter(|f| f.id() == 0x085).collect();
+    assert_eq!(reset.len(), 1);
+    assert_eq!(&reset[0].data()[..3], &[0, 0, 0], "error reset EMCY");
+}
+
+#[test]
+fn quick_stop_brings_the_motor_to_rest() {
+    let mut b = Bench::new();
+    b.nmt(0x01);
+    for cw in [0x06u16, 0x07, 0x0F] {
+        b.write(0x6040, 0, Value::Unsigned16(cw)).unwrap();
+        b.advance_ms(2);
+    }
+    b.write(0x60FF, 0, Value::Integer32(20_000)).unwrap();
+    b.advance_ms(200);
+    assert!(b.dev.app().rate_radps() > 19.0);
+    b.write(0x6040, 0, Value::Unsigned16(0x02)).unwrap();
+    b.advance_ms(2);
+    assert_eq!(b.dev.app().state(), State::QuickStopActive);
+    // 200 rad/s² deceleration: 20 rad/s to rest in 0.1 s, plus the motor lag.
+    b.advance_ms(300);
+    assert_eq!(b.dev.app().state(), State::SwitchOnDisabled);
+    assert!(b.dev.app().rate_radps().abs() < 1e-2);
+}
+
+#[test]
+fn node_id_out_of_range_is_refused() {
+    for id in [0u32, 128, 300] {
+        let e = drive_node("x", id, params()).err().map(|e| e.to_string());
+        assert!(
+            e.as_deref()
+                .map(|m| m.contains("out of range"))
+                .unwrap_or(false),
+            "{e:?}"
+        );
+    }
+}
