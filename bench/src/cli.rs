@@ -185,6 +185,11 @@ enum Command {
         /// The DBC file.
         file: PathBuf,
     },
+    /// CANopen tools: scan the bus, SDO read/write, NMT commands.
+    Canopen {
+        #[command(subcommand)]
+        cmd: crate::canopen_cli::CanopenCmd,
+    },
 }
 
 /// Parse the command line, run, and exit with the documented status.
@@ -543,6 +548,7 @@ fn real_main() -> Result<i32> {
             );
             Ok(0)
         }
+        Command::Canopen { cmd } => crate::canopen_cli::run(cmd),
         Command::CheckDbc { file } => {
             let spec = drivers::protocol::dbc::load_dbc(&file)?;
             println!("{}: ok, {} messages", file.display(), spec.messages.len());

@@ -9,6 +9,7 @@
 //! - [`recorder`]: the MCAP recorder behind a lock-free ring; [`export`]: candump export.
 //! - [`summary`], [`stats`], [`metrics`], [`busload`]: what a run measured.
 pub mod busload;
+pub mod canopen_cli;
 pub mod cli;
 pub mod design;
 pub mod export;

@@ -153,7 +153,7 @@ fn fault_port(
 }
 
 /// Open one port of the chosen bus. For the simulated bus, `sim` is the shared bus.
-fn open_port(
+pub(crate) fn open_port(
     choice: &BusChoice,
     sim: Option<&SimBus>,
     name: &str,

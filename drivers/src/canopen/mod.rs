@@ -10,10 +10,14 @@
 //!   `canopen_rs::ObjectDictionary`;
 //! - [`abort`]: the full CiA 301 abort-code table with names (canopen-rs
 //!   names only the codes its own server sends);
-//! - [`cia402`]: the CiA 402 drive state machine.
+//! - [`cia402`]: the CiA 402 drive state machine;
+//! - [`master`]: the master's NMT, SDO, boot-up wait and scan (start-up and
+//!   tooling, not the cycle).
 pub mod abort;
 pub mod cia402;
+pub mod drive_driver;
 pub mod eds;
+pub mod master;
 
 pub use abort::{abort_name, ABORT_CODES};
 pub use eds::{Eds, EdsError, EdsVar};

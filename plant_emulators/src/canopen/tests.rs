@@ -304,3 +304,62 @@ fn node_id_out_of_range_is_refused() {
         );
     }
 }
+
+/// The bench-side CiA 402 driver against the emulated drive, cycle by cycle:
+/// power-up over PDOs to operation enabled, the rate command followed, quick
+/// stop when disabled, and a lost heartbeat counted as stale.
+#[test]
+fn bench_side_driver_powers_up_follows_and_quick_stops() {
+    use drivers::canopen::drive_driver::{Cia402VelocityDriver, MotorRole};
+    use drivers::devices::DeviceDriver;
+    let mut b = Bench::new();
+    b.nmt(0x01);
+    let mut drv = Cia402VelocityDriver::new("drive", MotorRole::DriveWheel, ID, 250).unwrap();
+    assert_eq!(drv.state_names()[1], "wheel_rate_radps");
+    let mut state = [0.0; 4];
+    let cycle =
+        |b: &mut Bench, drv: &mut Cia402VelocityDriver, cmd: [f64; 2], state: &mut [f64; 4]| {
+            drv.begin_cycle();
+            for f in b.sync() {
+                if drv.rx_ids().contains(&f.id()) {
+                    let rx = RxFrame {
+                        frame: f,
+                        mono_ns: b.t_ns,
+                        wall_ns: b.t_ns,
+                        source: TimestampSource::Virtual,
+                    };
+                    drv.on_frame(&rx, state).unwrap();
+                }
+            }
+            let h = drv.end_rx();
+            let mut out = Outbox::new();
+            drv.encode_commands(&cmd, &mut out);
+            for f in out.frames() {
+                b.send(f.id(), f.data());
+            }
+            b.advance_ms(1);
+            h
+        };
+    for _ in 0..10 {
+        cycle(&mut b, &mut drv, [8.0, 1.0], &mut state);
+    }
+    assert_eq!(drv.drive_state(), Some(State::OperationEnabled));
+    for _ in 0..300 {
+        cycle(&mut b, &mut drv, [8.0, 1.0], &mut state);
+    }
+    assert!((state[1] - 8.0).abs() < 0.01, "wheel rate {}", state[1]);
+    assert_eq!(state[2], 0.0, "not in the safe state");
+    // Disabled: quick stop to rest, then switch on disabled.
+    for _ in 0..300 {
+        cycle(&mut b, &mut drv, [8.0, 0.0], &mut state);
+    }
+    assert!(state[1].abs() < 0.01 && state[2] == 1.0, "{state:?}");
+    // The drive stops its heartbeat (0x1017 = 0, after the one already due
+    // within 100 ms): stale from 250 ms after the last one.
+    b.write(0x1017, 0, Value::Unsigned16(0)).unwrap();
+    let mut stale = 0;
+    for _ in 0..500 {
+        stale = cycle(&mut b, &mut drv, [0.0, 0.0], &mut state).stale_cycles;
+    }
+    assert!(stale > 100, "stale cycles {stale}");
+}

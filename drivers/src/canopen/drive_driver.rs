@@ -1,0 +1,241 @@
+//! The bench side of a CiA 402 drive in cyclic synchronous velocity: PDO
+//! contents mapped to the SAME state and command slots as the private-DBC
+//! robot motor drivers ([`crate::devices::RobotDriveDriver`],
+//! [`crate::devices::RobotSteerDriver`]), so the controllers do not change.
+//!
+//! PDO layout (the EDS defaults, `eds/hilbench-drive.eds`): TPDO1 =
+//! statusword + position actual (counts), TPDO2 = velocity actual (mrad/s) +
+//! torque actual + modes display; RPDO1 = controlword + target velocity
+//! (mrad/s). The power-up sequence to operation enabled runs in the cycle,
+//! one CiA 402 transition per SYNC ([`power_up_step`]); disabling, a missing
+//! or non-finite command, or the safe commands send quick stop. A heartbeat
+//! older than the consumer time counts the cycle as stale (the runner's
+//! stale-data rule then puts the bench in its safe state).
+
+use super::cia402::{power_up_step, Command, State, SW_INTERNAL_LIMIT};
+use super::{HEARTBEAT_BASE, SDO_RX_BASE};
+use crate::devices::{DeviceDriver, DriverHealth, RxOutcome};
+use crate::frame::{CanFrame, RxFrame};
+use crate::node::Outbox;
+use crate::protocol::ProtocolError;
+
+/// Which of the robot's motors the drive is: picks the slot names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MotorRole {
+    /// The drive wheel: `wheel_counts`, `wheel_rate_radps`, … / `wheel_rate_cmd_radps`, `drive_enable`.
+    DriveWheel,
+    /// The steering motor: `steer_counts`, … / `steer_rate_cmd_radps`, `steer_enable`.
+    Steering,
+}
+
+const DRIVE_STATE: &[&str] = &[
+    "wheel_counts",
+    "wheel_rate_radps",
+    "drive_safe_state",
+    "drive_at_limit",
+];
+const DRIVE_CMD: &[&str] = &["wheel_rate_cmd_radps", "drive_enable"];
+const STEER_STATE: &[&str] = &[
+    "steer_counts",
+    "steer_rate_radps",
+    "steer_safe_state",
+    "steer_at_limit",
+];
+const STEER_CMD: &[&str] = &["steer_rate_cmd_radps", "steer_enable"];
+
+/// A CiA 402 drive in CSV mode, as a [`DeviceDriver`].
+#[derive(Debug)]
+pub struct Cia402VelocityDriver {
+    name: String,
+    role: MotorRole,
+    node_id: u8,
+    rx_ids: &'static [u32],
+    state: Option<State>,
+    statusword: u16,
+    last_cw: u16,
+    got_tpdo1: bool,
+    got_tpdo2: bool,
+    health: DriverHealth,
+    /// Heartbeat consumer time, ns (0: not watched).
+    heartbeat_timeout_ns: u64,
+    last_heartbeat_ns: Option<u64>,
+    now_ns: u64,
+}
+
+impl Cia402VelocityDriver {
+    /// The drive `node_id` (1..=127) in `role`; `heartbeat_timeout_ms` is the
+    /// consumer heartbeat time (CiA 301 0x1016), 0 to not watch.
+    pub fn new(
+        name: impl Into<String>,
+        role: MotorRole,
+        node_id: u32,
+        heartbeat_timeout_ms: u64,
+    ) -> Result<Self, String> {
+        let id = super::check_node_id(node_id)?;
+        let n = u32::from(id);
+        // Built once at start-up; the slice lives as long as the program.
+        let rx_ids: &'static [u32] =
+            Box::leak(vec![0x180 + n, 0x280 + n, HEARTBEAT_BASE + n, 0x80 + n].into_boxed_slice());
+        Ok(Cia402VelocityDriver {
+            name: name.into(),
+            role,
+            node_id: id,
+            rx_ids,
+            state: None,
+            statusword: 0,
+            last_cw: 0,
+            got_tpdo1: false,
+            got_tpdo2: false,
+            health: DriverHealth::default(),
+            heartbeat_timeout_ns: heartbeat_timeout_ms * 1_000_000,
+            last_heartbeat_ns: None,
+            now_ns: 0,
+        })
+    }
+
+    /// The drive's state as its last statusword said.
+    pub fn drive_state(&self) -> Option<State> {
+        self.state
+    }
+
+    /// The SDO request COB-ID of this drive (for start-up configuration).
+    pub fn sdo_cob_id(&self) -> u32 {
+        SDO_RX_BASE + u32::from(self.node_id)
+    }
+
+    fn put(state: &mut [f64], i: usize, v: f64) {
+        if let Some(s) = state.get_mut(i) {
+            *s = v;
+        }
+    }
+}
+
+fn le_i32(d: &[u8], at: usize) -> Option<i32> {
+    d.get(at..at + 4)
+        .map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
+impl DeviceDriver for Cia402VelocityDriver {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        match self.role {
+            MotorRole::DriveWheel => DRIVE_STATE,
+            MotorRole::Steering => STEER_STATE,
+        }
+    }
+    fn command_names(&self) -> &'static [&'static str] {
+        match self.role {
+            MotorRole::DriveWheel => DRIVE_CMD,
+            MotorRole::Steering => STEER_CMD,
+        }
+    }
+    fn rx_ids(&self) -> &'static [u32] {
+        self.rx_ids
+    }
+    fn begin_cycle(&mut self) {
+        self.got_tpdo1 = false;
+        self.got_tpdo2 = false;
+    }
+    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
+        let f = &rx.frame;
+        let n = u32::from(self.node_id);
+        self.now_ns = self.now_ns.max(rx.mono_ns);
+        let d = f.data();
+        let wrong = |expected: usize| ProtocolError::WrongLength {
+            id: f.id(),
+            name: "CiA 402 TPDO",
+            expected,
+            got: d.len(),
+        };
+        if f.is_remote() || f.is_error() {
+            self.health.length_errors += 1;
+            return Err(ProtocolError::NotData {
+                id: f.id(),
+                name: "CiA 402 TPDO",
+            });
+        }
+        match f.id() {
+            id if id == 0x180 + n => {
+                let (Some(sw), Some(pos)) = (d.get(0..2), le_i32(d, 2)) else {
+                    self.health.length_errors += 1;
+                    return Err(wrong(6));
+                };
+                self.statusword = u16::from_le_bytes([sw[0], sw[1]]);
+                self.state = State::from_statusword(self.statusword);
+                Self::put(state, 0, f64::from(pos));
+                let safe = self.state != Some(State::OperationEnabled);
+                Self::put(state, 2, if safe { 1.0 } else { 0.0 });
+                let limit = self.statusword & SW_INTERNAL_LIMIT != 0;
+                Self::put(state, 3, if limit { 1.0 } else { 0.0 });
+                self.got_tpdo1 = true;
+            }
+            id if id == 0x280 + n => {
+                let Some(v) = le_i32(d, 0) else {
+                    self.health.length_errors += 1;
+                    return Err(wrong(4));
+                };
+                Self::put(state, 1, f64::from(v) * 1e-3);
+                self.got_tpdo2 = true;
+            }
+            id if id == HEARTBEAT_BASE + n => {
+                self.last_heartbeat_ns = Some(rx.mono_ns);
+            }
+            // EMCY: the fault shows in the statusword; nothing else to decode here.
+            _ => {}
+        }
+        Ok(RxOutcome::Ok)
+    }
+    fn cycle_complete(&self) -> bool {
+        self.got_tpdo1 && self.got_tpdo2
+    }
+    fn end_rx(&mut self) -> DriverHealth {
+        let heartbeat_ok = match (self.heartbeat_timeout_ns, self.last_heartbeat_ns) {
+            (0, _) => true,
+            (_, None) => true, // not heard yet: the start-up waited for the boot-up
+            (t, Some(last)) => self.now_ns.saturating_sub(last) <= t,
+        };
+        let fresh = self.got_tpdo1 && self.got_tpdo2 && heartbeat_ok;
+        self.health.fresh = fresh;
+        self.health.stale_cycles = if fresh {
+            0
+        } else {
+            self.health.stale_cycles.saturating_add(1)
+        };
+        self.health
+    }
+    fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
+        let rate = commands.first().copied().unwrap_or(f64::NAN);
+        let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && rate.is_finite();
+        let cw = match (enable, self.state) {
+            (true, Some(s)) => {
+                power_up_step(s, self.last_cw).unwrap_or(Command::SwitchOnEnable.controlword())
+            }
+            (true, None) => Command::Shutdown.controlword(),
+            // Disabled: quick stop from operation enabled, else stay disabled.
+            (false, Some(State::OperationEnabled | State::QuickStopActive)) => {
+                Command::QuickStop.controlword()
+            }
+            (false, _) => Command::Shutdown.controlword(),
+        };
+        self.last_cw = cw;
+        let target = if enable {
+            (rate * 1e3)
+                .round()
+                .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
+        } else {
+            0
+        };
+        let mut d = [0u8; 6];
+        d[..2].copy_from_slice(&cw.to_le_bytes());
+        d[2..].copy_from_slice(&target.to_le_bytes());
+        if let Ok(f) = CanFrame::new(0x200 + u32::from(self.node_id), &d) {
+            out.push(f);
+        }
+    }
+    fn safe_commands(&self, commands: &mut [f64]) {
+        Self::put(commands, 0, 0.0);
+        Self::put(commands, 1, 0.0);
+    }
+}

@@ -1,0 +1,220 @@
+//! python `canopen` (PyPI) as the CANopen master of our emulated CiA 402
+//! drive over the UDP host bus (python-can `udp_multicast`).
+
+mod common;
+
+use drivers::transport::udp::{UdpBus, UdpConfig};
+use plant_emulators::canopen::{drive_node, host::host, DriveParams};
+use plant_emulators::robot::motor::MotorParams;
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+fn params() -> DriveParams {
+    DriveParams {
+        motor: MotorParams {
+            tau_s: 0.02,
+            rate_max_radps: 50.0,
+            accel_max_radps2: 2000.0,
+            counts_per_rev: 4096.0,
+        },
+        step_s: 0.001,
+        position_gain_per_s: 60.0,
+    }
+}
+
+#[test]
+fn python_canopen_masters_the_emulated_drive_over_udp() {
+    if !common::require_python(&["canopen", "can"]) {
+        return;
+    }
+    let node_id = 5u32;
+    let (bus, stop, server) = serve(80, node_id);
+    let (group, port) = bus
+        .strip_prefix("udp:")
+        .and_then(|r| r.rsplit_once(':'))
+        .map(|(g, p)| (g.to_string(), p.to_string()))
+        .expect("udp:GROUP:PORT");
+    let eds = common::root().join("eds/hilbench-drive.eds");
+    let script = common::root().join("tests/python/canopen_master.py");
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(&eds)
+        .arg(&group)
+        .arg(&port)
+        .arg(node_id.to_string())
+        .output()
+        .expect("python3 runs");
+    stop.store(true, Ordering::Relaxed);
+    let stats = server.join().expect("host thread");
+    let text = common::text(&out);
+    assert!(out.status.success(), "{text}");
+    let line = String::from_utf8_lossy(&out.stdout);
+    let r: serde_json::Value = serde_json::from_str(line.trim()).expect("JSON from the master");
+    eprintln!("python canopen master: {r}\ndevice: {stats:?}");
+
+    assert_eq!(r["eds_tpdo1_cob"], 0x185);
+    assert_eq!(r["after_reset"], "PRE-OPERATIONAL");
+    // 0x1000 little-endian: 0x00020192.
+    assert_eq!(r["device_type"], "92010200");
+    assert_eq!(r["identity"][1], 0x402);
+    assert_eq!(r["device_name"], "hilbench drive");
+    assert_eq!(r["abort_write_ro"], 0x0601_0002);
+    assert_eq!(r["abort_too_long"], 0x0604_0042);
+    assert_eq!(
+        r["tpdo1_map"],
+        serde_json::json!([2, 0x6041_0010u32, 0x606C_0020u32])
+    );
+    assert_eq!(r["tpdo1_lengths"], serde_json::json!([6]));
+    assert_eq!(r["op_mode"], "CYCLIC SYNCHRONOUS VELOCITY");
+    assert_eq!(r["state"], "OPERATION ENABLED");
+    assert_eq!(r["final_state"], "SWITCH ON DISABLED");
+    // The CSV target (5 rad/s) is followed: first-order motor, τ = 20 ms, 0.6 s later.
+    let target = r["target"].as_f64().unwrap_or(0.0);
+    for key in ["velocity_tpdo", "velocity_sdo"] {
+        let v = r[key].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            (v - target).abs() <= 0.01 * target,
+            "{key} = {v}, target {target}"
+        );
+    }
+    assert!(stats.syncs > 50 && stats.tpdos > 50, "{stats:?}");
+}
+
+/// Host one emulated drive on a UDP bus of its own until the returned flag is set.
+fn serve(
+    salt: u16,
+    node_id: u32,
+) -> (
+    String,
+    Arc<AtomicBool>,
+    std::thread::JoinHandle<plant_emulators::canopen::DeviceStats>,
+) {
+    let (group, port) = common::unique_udp(salt);
+    let ip: std::net::IpAddr = group.parse().expect("group address");
+    let mut bus = UdpBus::open(
+        UdpConfig::default_ipv4()
+            .on_host_only()
+            .with_group_port(ip, port),
+    )
+    .expect("UDP bus opens");
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop2 = stop.clone();
+    let h = std::thread::spawn(move || {
+        let mut drive = drive_node("drive", node_id, params()).expect("drive builds");
+        host(&mut bus, &mut [&mut drive], &stop2, u64::MAX).expect("hosting runs");
+        drive.stats()
+    });
+    (format!("udp:{group}:{port}"), stop, h)
+}
+
+#[test]
+fn bench_canopen_cli_scans_reads_writes_and_commands_nmt() {
+    let (bus, stop, h) = serve(81, 7);
+    std::thread::sleep(std::time::Duration::from_millis(150));
+    let scan = common::bench(&["canopen", "scan", "--bus", &bus]);
+    let t = common::text(&scan);
+    assert!(scan.status.success(), "{t}");
+    let line = String::from_utf8_lossy(&scan.stdout)
+        .lines()
+        .find(|l| l.starts_with("7 "))
+        .map(str::to_string)
+        .unwrap_or_default();
+    assert!(
+        line.contains("0x00020192")
+            && line.contains("0x00000402")
+            && line.contains("pre-operational"),
+        "{t}"
+    );
+
+    let rd = common::bench(&["canopen", "sdo", "read", "7", "0x6065", "0", "--bus", &bus]);
+    assert!(
+        String::from_utf8_lossy(&rd.stdout).contains("= 0x00001000 (4096)"),
+        "{}",
+        common::text(&rd)
+    );
+    let wr = common::bench(&[
+        "canopen", "sdo", "write", "7", "0x6065", "0", "1234", "--bus", &bus,
+    ]);
+    assert!(wr.status.success(), "{}", common::text(&wr));
+    let rd = common::bench(&["canopen", "sdo", "read", "7", "0x6065", "0", "--bus", &bus]);
+    assert!(
+        String::from_utf8_lossy(&rd.stdout).contains("(1234)"),
+        "{}",
+        common::text(&rd)
+    );
+    // Segmented upload of the device name.
+    let rd = common::bench(&["canopen", "sdo", "read", "7", "0x1008", "0", "--bus", &bus]);
+    assert!(
+        String::from_utf8_lossy(&rd.stdout).contains("\"hilbench drive\""),
+        "{}",
+        common::text(&rd)
+    );
+
+    // Aborts are named as CiA 301 names them; bad input is refused clearly.
+    let bad = common::bench(&["canopen", "sdo", "read", "7", "0x1234", "0", "--bus", &bus]);
+    let e = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        bad.status.code() == Some(2)
+            && e.contains("0x06020000")
+            && e.contains("Object does not exist in the object dictionary"),
+        "{e}"
+    );
+    let bad = common::bench(&[
+        "canopen", "sdo", "read", "128", "0x1000", "0", "--bus", &bus,
+    ]);
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("out of range 1..=127"),
+        "{}",
+        common::text(&bad)
+    );
+    let bad = common::bench(&[
+        "canopen",
+        "sdo",
+        "read",
+        "9",
+        "0x1000",
+        "0",
+        "--bus",
+        &bus,
+        "--timeout-ms",
+        "100",
+    ]);
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("node 9: no answer"),
+        "{}",
+        common::text(&bad)
+    );
+    let bad = common::bench(&["canopen", "nmt", "reset", "9", "--bus", &bus]);
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("no boot-up from node(s) [9]"),
+        "{}",
+        common::text(&bad)
+    );
+
+    let st = common::bench(&["canopen", "nmt", "start", "7", "--bus", &bus]);
+    assert!(st.status.success(), "{}", common::text(&st));
+    std::thread::sleep(std::time::Duration::from_millis(250));
+    let scan = common::bench(&["canopen", "scan", "--bus", &bus]);
+    assert!(
+        String::from_utf8_lossy(&scan.stdout).contains(" operational"),
+        "{}",
+        common::text(&scan)
+    );
+    let rs = common::bench(&["canopen", "nmt", "reset", "7", "--bus", &bus]);
+    assert!(
+        String::from_utf8_lossy(&rs.stdout).contains("boot-up received"),
+        "{}",
+        common::text(&rs)
+    );
+    let rd = common::bench(&["canopen", "sdo", "read", "7", "0x6065", "0", "--bus", &bus]);
+    assert!(
+        String::from_utf8_lossy(&rd.stdout).contains("(4096)"),
+        "reset node restores defaults: {}",
+        common::text(&rd)
+    );
+
+    stop.store(true, Ordering::Relaxed);
+    let stats = h.join().expect("host thread");
+    assert!(stats.boots >= 2, "{stats:?}");
+}
