@@ -218,3 +218,72 @@ fn bench_canopen_cli_scans_reads_writes_and_commands_nmt() {
     let stats = h.join().expect("host thread");
     assert!(stats.boots >= 2, "{stats:?}");
 }
+
+/// python `canopen`'s LocalNode as an outside device: our master finds it
+/// (scan, identity from our EDS), reads and writes it over SDO and starts it.
+#[test]
+fn bench_master_finds_and_drives_a_python_canopen_local_node() {
+    if !common::require_python(&["canopen", "can"]) {
+        return;
+    }
+    use std::io::{BufRead, BufReader};
+    let (group, port) = common::unique_udp(82);
+    let bus = format!("udp:{group}:{port}");
+    let eds = common::root().join("eds/hilbench-drive.eds");
+    let mut child = Command::new("python3")
+        .arg(common::root().join("tests/python/canopen_local_node.py"))
+        .arg(&eds)
+        .arg(&group)
+        .arg(port.to_string())
+        .arg("9")
+        .arg("4")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 runs");
+    let mut lines = BufReader::new(child.stdout.take().expect("stdout")).lines();
+    assert_eq!(lines.next().and_then(|l| l.ok()).as_deref(), Some("ready"));
+
+    let scan = common::bench(&["canopen", "scan", "--bus", &bus]);
+    let line = String::from_utf8_lossy(&scan.stdout)
+        .lines()
+        .find(|l| l.starts_with("9 "))
+        .map(str::to_string)
+        .unwrap_or_default();
+    assert!(
+        line.contains("0x00020192")
+            && line.contains("0x00000402")
+            && line.contains("pre-operational"),
+        "{}",
+        common::text(&scan)
+    );
+    let wr = common::bench(&[
+        "canopen", "sdo", "write", "9", "0x6065", "0", "777", "--bus", &bus,
+    ]);
+    assert!(wr.status.success(), "{}", common::text(&wr));
+    let rd = common::bench(&["canopen", "sdo", "read", "9", "0x6065", "0", "--bus", &bus]);
+    assert!(
+        String::from_utf8_lossy(&rd.stdout).contains("(777)"),
+        "{}",
+        common::text(&rd)
+    );
+    let rd = common::bench(&["canopen", "sdo", "read", "9", "0x1008", "0", "--bus", &bus]);
+    assert!(
+        String::from_utf8_lossy(&rd.stdout).contains("\"hilbench drive\""),
+        "{}",
+        common::text(&rd)
+    );
+    let st = common::bench(&["canopen", "nmt", "start", "9", "--bus", &bus]);
+    assert!(st.status.success(), "{}", common::text(&st));
+
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = child.wait().expect("python exits");
+    assert!(status.success(), "{rest:?}");
+    let r: serde_json::Value =
+        serde_json::from_str(rest.last().map(String::as_str).unwrap_or("")).expect("JSON");
+    assert_eq!(r["state"], "OPERATIONAL", "{r}");
+    assert_eq!(
+        r["written"][0],
+        serde_json::json!([0x6065, 0, "09030000"]),
+        "{r}"
+    );
+}
