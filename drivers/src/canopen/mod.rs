@@ -14,6 +14,7 @@
 //! - [`master`]: the master's NMT, SDO, boot-up wait and scan (start-up and
 //!   tooling, not the cycle).
 pub mod abort;
+pub mod busload;
 pub mod cia402;
 pub mod drive_driver;
 pub mod eds;
