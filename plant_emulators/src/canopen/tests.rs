@@ -363,3 +363,47 @@ fn bench_side_driver_powers_up_follows_and_quick_stops() {
     }
     assert!(stale > 100, "stale cycles {stale}");
 }
+
+/// Bad input from the bus: 20,000 random frames on random COB-IDs (SDO, NMT,
+/// PDO, SYNC, RTR, every length) neither panic nor stop the device, which
+/// still answers SDO afterwards.
+#[test]
+fn random_frames_do_not_break_the_device() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+    let mut b = Bench::new();
+    for k in 0..20_000u64 {
+        let id = match k % 4 {
+            0 => 0x605,
+            1 => rng.gen_range(0..=0x7FF),
+            2 => [0x000, 0x080, 0x205, 0x305, 0x705][rng.gen_range(0..5)],
+            _ => rng.gen_range(0x180..0x400),
+        };
+        let len = rng.gen_range(0..=8);
+        let mut d = [0u8; 8];
+        rng.fill(&mut d[..]);
+        // Keep the node ID: NMT resets come back with a boot-up.
+        let f = if k % 97 == 0 {
+            CanFrame::new_remote(0x705, 1).unwrap()
+        } else {
+            CanFrame::new(id, &d[..len]).unwrap()
+        };
+        let rx = RxFrame {
+            frame: f,
+            mono_ns: b.t_ns,
+            wall_ns: b.t_ns,
+            source: TimestampSource::Virtual,
+        };
+        b.dev.on_frame(&rx, &mut b.out);
+        b.out.clear();
+        if k % 10 == 0 {
+            b.advance_ms(1);
+        }
+    }
+    b.nmt(0x81);
+    b.sdo = SdoClient::new(NodeId::new(ID as u8).unwrap());
+    assert_eq!(
+        b.read(0x1000, 0, DataType::Unsigned32),
+        Ok(Some(Value::Unsigned32(0x0002_0192)))
+    );
+}
