@@ -1,7 +1,10 @@
-//! The bench side of a CiA 402 drive in cyclic synchronous velocity: PDO
-//! contents mapped to the SAME state and command slots as the private-DBC
-//! robot motor drivers ([`crate::devices::RobotDriveDriver`],
-//! [`crate::devices::RobotSteerDriver`]), so the controllers do not change.
+//! The bench side of a CiA 402 drive: PDO contents mapped to the SAME state
+//! and command slots as the private-DBC drivers, so the controllers do not
+//! change — the robot's motors in cyclic synchronous velocity
+//! ([`Cia402VelocityDriver`], slots of [`crate::devices::RobotDriveDriver`]
+//! and [`crate::devices::RobotSteerDriver`]) and the fin servo in cyclic
+//! synchronous position ([`Cia402FinDriver`], slots of
+//! [`crate::devices::FinServoDriver`]).
 //!
 //! PDO layout (the EDS defaults, `eds/hilbench-drive.eds`): TPDO1 =
 //! statusword + position actual (counts), TPDO2 = velocity actual (mrad/s) +
@@ -43,11 +46,20 @@ const STEER_STATE: &[&str] = &[
 ];
 const STEER_CMD: &[&str] = &["steer_rate_cmd_radps", "steer_enable"];
 
-/// A CiA 402 drive in CSV mode, as a [`DeviceDriver`].
+/// What a drive's TPDOs said, decoded.
+enum Tpdo {
+    /// TPDO1: position actual, counts.
+    Position(i32),
+    /// TPDO2: velocity actual, mrad/s.
+    Velocity(i32),
+    /// Heartbeat or EMCY: nothing for the slots.
+    Other,
+}
+
+/// The CiA 402 link both drivers share: statusword, heartbeat consumer,
+/// freshness, and the controlword of the power-up / quick-stop sequence.
 #[derive(Debug)]
-pub struct Cia402VelocityDriver {
-    name: String,
-    role: MotorRole,
+struct Link {
     node_id: u8,
     rx_ids: &'static [u32],
     state: Option<State>,
@@ -56,29 +68,19 @@ pub struct Cia402VelocityDriver {
     got_tpdo1: bool,
     got_tpdo2: bool,
     health: DriverHealth,
-    /// Heartbeat consumer time, ns (0: not watched).
     heartbeat_timeout_ns: u64,
     last_heartbeat_ns: Option<u64>,
     now_ns: u64,
 }
 
-impl Cia402VelocityDriver {
-    /// The drive `node_id` (1..=127) in `role`; `heartbeat_timeout_ms` is the
-    /// consumer heartbeat time (CiA 301 0x1016), 0 to not watch.
-    pub fn new(
-        name: impl Into<String>,
-        role: MotorRole,
-        node_id: u32,
-        heartbeat_timeout_ms: u64,
-    ) -> Result<Self, String> {
+impl Link {
+    fn new(node_id: u32, heartbeat_timeout_ms: u64) -> Result<Self, String> {
         let id = super::check_node_id(node_id)?;
         let n = u32::from(id);
         // Built once at start-up; the slice lives as long as the program.
         let rx_ids: &'static [u32] =
             Box::leak(vec![0x180 + n, 0x280 + n, HEARTBEAT_BASE + n, 0x80 + n].into_boxed_slice());
-        Ok(Cia402VelocityDriver {
-            name: name.into(),
-            role,
+        Ok(Link {
             node_id: id,
             rx_ids,
             state: None,
@@ -93,52 +95,12 @@ impl Cia402VelocityDriver {
         })
     }
 
-    /// The drive's state as its last statusword said.
-    pub fn drive_state(&self) -> Option<State> {
-        self.state
-    }
-
-    /// The SDO request COB-ID of this drive (for start-up configuration).
-    pub fn sdo_cob_id(&self) -> u32 {
-        SDO_RX_BASE + u32::from(self.node_id)
-    }
-
-    fn put(state: &mut [f64], i: usize, v: f64) {
-        if let Some(s) = state.get_mut(i) {
-            *s = v;
-        }
-    }
-}
-
-fn le_i32(d: &[u8], at: usize) -> Option<i32> {
-    d.get(at..at + 4)
-        .map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-}
-
-impl DeviceDriver for Cia402VelocityDriver {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn state_names(&self) -> &'static [&'static str] {
-        match self.role {
-            MotorRole::DriveWheel => DRIVE_STATE,
-            MotorRole::Steering => STEER_STATE,
-        }
-    }
-    fn command_names(&self) -> &'static [&'static str] {
-        match self.role {
-            MotorRole::DriveWheel => DRIVE_CMD,
-            MotorRole::Steering => STEER_CMD,
-        }
-    }
-    fn rx_ids(&self) -> &'static [u32] {
-        self.rx_ids
-    }
     fn begin_cycle(&mut self) {
         self.got_tpdo1 = false;
         self.got_tpdo2 = false;
     }
-    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
+
+    fn on_frame(&mut self, rx: &RxFrame) -> Result<Tpdo, ProtocolError> {
         let f = &rx.frame;
         let n = u32::from(self.node_id);
         self.now_ns = self.now_ns.max(rx.mono_ns);
@@ -164,32 +126,34 @@ impl DeviceDriver for Cia402VelocityDriver {
                 };
                 self.statusword = u16::from_le_bytes([sw[0], sw[1]]);
                 self.state = State::from_statusword(self.statusword);
-                Self::put(state, 0, f64::from(pos));
-                let safe = self.state != Some(State::OperationEnabled);
-                Self::put(state, 2, if safe { 1.0 } else { 0.0 });
-                let limit = self.statusword & SW_INTERNAL_LIMIT != 0;
-                Self::put(state, 3, if limit { 1.0 } else { 0.0 });
                 self.got_tpdo1 = true;
+                Ok(Tpdo::Position(pos))
             }
             id if id == 0x280 + n => {
                 let Some(v) = le_i32(d, 0) else {
                     self.health.length_errors += 1;
                     return Err(wrong(4));
                 };
-                Self::put(state, 1, f64::from(v) * 1e-3);
                 self.got_tpdo2 = true;
+                Ok(Tpdo::Velocity(v))
             }
             id if id == HEARTBEAT_BASE + n => {
                 self.last_heartbeat_ns = Some(rx.mono_ns);
+                Ok(Tpdo::Other)
             }
-            // EMCY: the fault shows in the statusword; nothing else to decode here.
-            _ => {}
+            // EMCY: the fault shows in the statusword.
+            _ => Ok(Tpdo::Other),
         }
-        Ok(RxOutcome::Ok)
     }
-    fn cycle_complete(&self) -> bool {
-        self.got_tpdo1 && self.got_tpdo2
+
+    fn safe(&self) -> bool {
+        self.state != Some(State::OperationEnabled)
     }
+
+    fn at_limit(&self) -> bool {
+        self.statusword & SW_INTERNAL_LIMIT != 0
+    }
+
     fn end_rx(&mut self) -> DriverHealth {
         let heartbeat_ok = match (self.heartbeat_timeout_ns, self.last_heartbeat_ns) {
             (0, _) => true,
@@ -205,37 +169,248 @@ impl DeviceDriver for Cia402VelocityDriver {
         };
         self.health
     }
-    fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
-        let rate = commands.first().copied().unwrap_or(f64::NAN);
-        let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && rate.is_finite();
+
+    /// This cycle's controlword: one power-up step while enabled, quick stop
+    /// (then shutdown) while disabled.
+    fn controlword(&mut self, enable: bool) -> u16 {
         let cw = match (enable, self.state) {
             (true, Some(s)) => {
                 power_up_step(s, self.last_cw).unwrap_or(Command::SwitchOnEnable.controlword())
             }
             (true, None) => Command::Shutdown.controlword(),
-            // Disabled: quick stop from operation enabled, else stay disabled.
             (false, Some(State::OperationEnabled | State::QuickStopActive)) => {
                 Command::QuickStop.controlword()
             }
             (false, _) => Command::Shutdown.controlword(),
         };
         self.last_cw = cw;
-        let target = if enable {
-            (rate * 1e3)
-                .round()
-                .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
-        } else {
-            0
-        };
-        let mut d = [0u8; 6];
-        d[..2].copy_from_slice(&cw.to_le_bytes());
-        d[2..].copy_from_slice(&target.to_le_bytes());
-        if let Ok(f) = CanFrame::new(0x200 + u32::from(self.node_id), &d) {
+        cw
+    }
+
+    fn push(&self, out: &mut Outbox, base: u32, data: &[u8]) {
+        if let Ok(f) = CanFrame::new(base + u32::from(self.node_id), data) {
             out.push(f);
         }
     }
+}
+
+fn put(state: &mut [f64], i: usize, v: f64) {
+    if let Some(s) = state.get_mut(i) {
+        *s = v;
+    }
+}
+
+fn flag(b: bool) -> f64 {
+    if b {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+fn le_i32(d: &[u8], at: usize) -> Option<i32> {
+    d.get(at..at + 4)
+        .map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
+fn saturate_i32(x: f64) -> i32 {
+    x.round().clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
+}
+
+/// A CiA 402 drive in CSV mode, as a [`DeviceDriver`].
+#[derive(Debug)]
+pub struct Cia402VelocityDriver {
+    name: String,
+    role: MotorRole,
+    link: Link,
+}
+
+impl Cia402VelocityDriver {
+    /// The drive `node_id` (1..=127) in `role`; `heartbeat_timeout_ms` is the
+    /// consumer heartbeat time (CiA 301 0x1016), 0 to not watch.
+    pub fn new(
+        name: impl Into<String>,
+        role: MotorRole,
+        node_id: u32,
+        heartbeat_timeout_ms: u64,
+    ) -> Result<Self, String> {
+        Ok(Cia402VelocityDriver {
+            name: name.into(),
+            role,
+            link: Link::new(node_id, heartbeat_timeout_ms)?,
+        })
+    }
+
+    /// The drive's state as its last statusword said.
+    pub fn drive_state(&self) -> Option<State> {
+        self.link.state
+    }
+
+    /// The SDO request COB-ID of this drive (for start-up configuration).
+    pub fn sdo_cob_id(&self) -> u32 {
+        SDO_RX_BASE + u32::from(self.link.node_id)
+    }
+}
+
+impl DeviceDriver for Cia402VelocityDriver {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        match self.role {
+            MotorRole::DriveWheel => DRIVE_STATE,
+            MotorRole::Steering => STEER_STATE,
+        }
+    }
+    fn command_names(&self) -> &'static [&'static str] {
+        match self.role {
+            MotorRole::DriveWheel => DRIVE_CMD,
+            MotorRole::Steering => STEER_CMD,
+        }
+    }
+    fn rx_ids(&self) -> &'static [u32] {
+        self.link.rx_ids
+    }
+    fn begin_cycle(&mut self) {
+        self.link.begin_cycle();
+    }
+    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
+        match self.link.on_frame(rx)? {
+            Tpdo::Position(pos) => {
+                put(state, 0, f64::from(pos));
+                put(state, 2, flag(self.link.safe()));
+                put(state, 3, flag(self.link.at_limit()));
+            }
+            Tpdo::Velocity(v) => put(state, 1, f64::from(v) * 1e-3),
+            Tpdo::Other => {}
+        }
+        Ok(RxOutcome::Ok)
+    }
+    fn cycle_complete(&self) -> bool {
+        self.link.got_tpdo1 && self.link.got_tpdo2
+    }
+    fn end_rx(&mut self) -> DriverHealth {
+        self.link.end_rx()
+    }
+    fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
+        let rate = commands.first().copied().unwrap_or(f64::NAN);
+        let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && rate.is_finite();
+        let cw = self.link.controlword(enable);
+        let target = if enable { saturate_i32(rate * 1e3) } else { 0 };
+        let mut d = [0u8; 6];
+        d[..2].copy_from_slice(&cw.to_le_bytes());
+        d[2..].copy_from_slice(&target.to_le_bytes());
+        self.link.push(out, 0x200, &d);
+    }
     fn safe_commands(&self, commands: &mut [f64]) {
-        Self::put(commands, 0, 0.0);
-        Self::put(commands, 1, 0.0);
+        put(commands, 0, 0.0);
+        put(commands, 1, 0.0);
+    }
+}
+
+const FIN_STATE: &[&str] = &[
+    "fin_angle_rad",
+    "fin_rate_radps",
+    "fin_safe_state",
+    "fin_cmd_echo_rad",
+    "fin_at_limit",
+    "fin_rate_limited",
+];
+const FIN_CMD: &[&str] = &["fin_angle_cmd_rad", "fin_enable"];
+
+/// The fin servo as a CiA 402 drive in cyclic synchronous position (mode 8),
+/// on the SAME slots as [`crate::devices::FinServoDriver`]. RPDO1 carries the
+/// controlword (target velocity 0), RPDO2 the target position and mode 8.
+/// `fin_cmd_echo_rad` is the target sent last cycle (a CiA 402 drive does
+/// not echo it); `fin_rate_limited` is 0 (no such statusword bit).
+#[derive(Debug)]
+pub struct Cia402FinDriver {
+    name: String,
+    link: Link,
+    counts_per_rad: f64,
+    last_target_rad: f64,
+}
+
+impl Cia402FinDriver {
+    /// The fin drive `node_id`, its encoder `counts_per_rev` (EDS 0x2000).
+    pub fn new(
+        name: impl Into<String>,
+        node_id: u32,
+        counts_per_rev: f64,
+        heartbeat_timeout_ms: u64,
+    ) -> Result<Self, String> {
+        if !(counts_per_rev.is_finite() && counts_per_rev > 0.0) {
+            return Err(format!(
+                "counts_per_rev = {counts_per_rev}: must be positive"
+            ));
+        }
+        Ok(Cia402FinDriver {
+            name: name.into(),
+            link: Link::new(node_id, heartbeat_timeout_ms)?,
+            counts_per_rad: counts_per_rev / std::f64::consts::TAU,
+            last_target_rad: 0.0,
+        })
+    }
+
+    /// The drive's state as its last statusword said.
+    pub fn drive_state(&self) -> Option<State> {
+        self.link.state
+    }
+}
+
+impl DeviceDriver for Cia402FinDriver {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        FIN_STATE
+    }
+    fn command_names(&self) -> &'static [&'static str] {
+        FIN_CMD
+    }
+    fn rx_ids(&self) -> &'static [u32] {
+        self.link.rx_ids
+    }
+    fn begin_cycle(&mut self) {
+        self.link.begin_cycle();
+    }
+    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
+        match self.link.on_frame(rx)? {
+            Tpdo::Position(pos) => {
+                put(state, 0, f64::from(pos) / self.counts_per_rad);
+                put(state, 2, flag(self.link.safe()));
+                put(state, 3, self.last_target_rad);
+                put(state, 4, flag(self.link.at_limit()));
+                put(state, 5, 0.0);
+            }
+            Tpdo::Velocity(v) => put(state, 1, f64::from(v) * 1e-3),
+            Tpdo::Other => {}
+        }
+        Ok(RxOutcome::Ok)
+    }
+    fn cycle_complete(&self) -> bool {
+        self.link.got_tpdo1 && self.link.got_tpdo2
+    }
+    fn end_rx(&mut self) -> DriverHealth {
+        self.link.end_rx()
+    }
+    fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
+        let angle = commands.first().copied().unwrap_or(f64::NAN);
+        let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && angle.is_finite();
+        let cw = self.link.controlword(enable);
+        let mut d = [0u8; 6];
+        d[..2].copy_from_slice(&cw.to_le_bytes());
+        self.link.push(out, 0x200, &d);
+        if enable {
+            self.last_target_rad = angle;
+            let mut p = [0u8; 5];
+            p[..4].copy_from_slice(&saturate_i32(angle * self.counts_per_rad).to_le_bytes());
+            p[4] = 8; // cyclic synchronous position
+            self.link.push(out, 0x300, &p);
+        }
+    }
+    fn safe_commands(&self, commands: &mut [f64]) {
+        put(commands, 0, 0.0);
+        put(commands, 1, 0.0);
     }
 }

@@ -407,3 +407,46 @@ fn random_frames_do_not_break_the_device() {
         Ok(Some(Value::Unsigned32(0x0002_0192)))
     );
 }
+
+/// The fin servo as a CSP drive: the bench-side driver powers it up, sets
+/// mode 8 over RPDO2 and the angle command is followed.
+#[test]
+fn fin_driver_in_csp_follows_the_angle_command() {
+    use drivers::canopen::drive_driver::Cia402FinDriver;
+    use drivers::devices::DeviceDriver;
+    let mut b = Bench::new();
+    b.nmt(0x01);
+    let mut drv = Cia402FinDriver::new("fin", ID, 4096.0, 300).unwrap();
+    assert_eq!(drv.state_names()[0], "fin_angle_rad");
+    let mut state = [0.0; 6];
+    for k in 0..400 {
+        drv.begin_cycle();
+        for f in b.sync() {
+            if drv.rx_ids().contains(&f.id()) {
+                let rx = RxFrame {
+                    frame: f,
+                    mono_ns: b.t_ns,
+                    wall_ns: b.t_ns,
+                    source: TimestampSource::Virtual,
+                };
+                drv.on_frame(&rx, &mut state).unwrap();
+            }
+        }
+        drv.end_rx();
+        let mut out = Outbox::new();
+        let cmd = if k < 50 { 0.0 } else { 0.2 };
+        drv.encode_commands(&[cmd, 1.0], &mut out);
+        for f in out.frames() {
+            b.send(f.id(), f.data());
+        }
+        b.advance_ms(1);
+    }
+    assert_eq!(drv.drive_state(), Some(State::OperationEnabled));
+    assert_eq!(
+        b.read(0x6061, 0, DataType::Integer8),
+        Ok(Some(Value::Integer8(8)))
+    );
+    // Within one encoder count (2π/4096 rad) of 0.2 rad.
+    assert!((state[0] - 0.2).abs() < 2.0e-3, "fin angle {}", state[0]);
+    assert_eq!(state[3], 0.2, "echo");
+}
