@@ -100,6 +100,41 @@ pub fn plan(senders: &[&str], cycle_hz: f64, timing: BitTiming, fd: bool) -> Bus
     }
 }
 
+/// Add `per_cycle` frames of `len` bytes on `id` (non-DBC traffic: CANopen
+/// PDOs and heartbeats) to `plan`, with the same bit counting.
+pub fn add_frame(
+    plan: &mut BusLoadPlan,
+    name: &'static str,
+    id: u32,
+    len: usize,
+    per_cycle: f64,
+    timing: BitTiming,
+    cycle_hz: f64,
+) {
+    let payload = [0u8; 8];
+    let len = len.min(8);
+    let bits = if plan.fd {
+        match CanFrame::new_fd(id, false, &payload[..len], true) {
+            Ok(f) => frame_duration_ns(&f, &timing) as f64 * 1e-9 * timing.bitrate_bps as f64,
+            Err(_) => return,
+        }
+    } else {
+        match CanFrame::new(id, &payload[..len]) {
+            Ok(f) => worst_case_bits(&f) as f64,
+            Err(_) => return,
+        }
+    };
+    plan.bits_per_cycle += bits * per_cycle;
+    plan.messages.push(MessageLoad {
+        name,
+        id,
+        per_cycle,
+        bits,
+    });
+    let capacity = timing.bitrate_bps as f64 / cycle_hz;
+    plan.load_pct = 100.0 * plan.bits_per_cycle / capacity;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -526,7 +526,7 @@ fn real_main() -> Result<i32> {
                 bitrate_bps: s.bus.bitrate_bps,
                 data_bitrate_bps: s.bus.data_bitrate_bps,
             };
-            let p = crate::busload::plan(&crate::graph::dbc_senders(&sc), s.cycle_hz, t, s.bus.fd);
+            let p = crate::graph::bus_plan(&sc, t);
             for m in &p.messages {
                 println!(
                     "{:<10} 0x{:03X}  {:>5.1} bits x {:.2}/cycle",

@@ -62,6 +62,7 @@ pub fn drivers(sc: &LoadedScenario) -> Result<Vec<Box<dyn DeviceDriver>>, BenchE
                 v.push(Box::new(drv));
             }
             "mivida_shaker" => v.push(Box::new(MividaShakerDriver::new(&d.name))),
+            "robot_drive" | "robot_steer" if d.profile.is_some() => v.push(cia402_driver(sc, d)?),
             "robot_drive" => v.push(Box::new(RobotDriveDriver::new(&d.name))),
             "robot_steer" => v.push(Box::new(RobotSteerDriver::new(&d.name))),
             "robot_pose" => v.push(Box::new(RobotPoseDriver::new(&d.name))),
@@ -79,6 +80,76 @@ pub fn drivers(sc: &LoadedScenario) -> Result<Vec<Box<dyn DeviceDriver>>, BenchE
         }
     }
     Ok(v)
+}
+
+/// The planned bus load: the DBC frames of [`dbc_senders`] plus, per CiA 402
+/// drive, TPDO1 (6 B), TPDO2 (7 B) and RPDO1 (6 B) every SYNC and its
+/// heartbeat at the EDS's 0x1017.
+pub fn bus_plan(
+    sc: &LoadedScenario,
+    timing: drivers::timing::BitTiming,
+) -> crate::busload::BusLoadPlan {
+    let s = &sc.scenario;
+    let mut p = crate::busload::plan(&dbc_senders(sc), s.cycle_hz, timing, s.bus.fd);
+    let heartbeat_ms = drivers::canopen::Eds::parse(
+        plant_emulators::canopen::DRIVE_EDS,
+        "eds/hilbench-drive.eds",
+    )
+    .ok()
+    .and_then(|e| {
+        e.var(0x1017, 0)
+            .and_then(|v| drivers::canopen::eds::parse_int(&v.default))
+    })
+    .unwrap_or(0) as f64;
+    for d in s
+        .devices
+        .iter()
+        .filter(|d| d.profile.as_deref() == Some("cia402"))
+    {
+        let n = d.node_id.unwrap_or(0);
+        for (name, id, len, per_cycle) in [
+            ("CANopen TPDO1", 0x180 + n, 6, 1.0),
+            ("CANopen TPDO2", 0x280 + n, 7, 1.0),
+            ("CANopen RPDO1", 0x200 + n, 6, 1.0),
+            (
+                "CANopen heartbeat",
+                0x700 + n,
+                1,
+                1000.0 / (heartbeat_ms.max(1.0) * s.cycle_hz),
+            ),
+        ] {
+            if name != "CANopen heartbeat" || heartbeat_ms > 0.0 {
+                crate::busload::add_frame(&mut p, name, id, len, per_cycle, timing, s.cycle_hz);
+            }
+        }
+    }
+    p
+}
+
+/// A robot motor as a CiA 402 drive in CSV (issue 8), on the DBC driver's slots.
+fn cia402_driver(
+    sc: &LoadedScenario,
+    d: &crate::scenario::DeviceDecl,
+) -> Result<Box<dyn DeviceDriver>, BenchError> {
+    use drivers::canopen::drive_driver::{Cia402VelocityDriver, MotorRole};
+    let bad = |m: String| BenchError::Scenario(format!("{}: device '{}': {m}", sc.origin, d.name));
+    if d.profile.as_deref() != Some("cia402") {
+        return Err(bad(format!(
+            "profile = {:?}: the only profile is \"cia402\"",
+            d.profile.as_deref().unwrap_or("")
+        )));
+    }
+    let role = if d.kind == "robot_drive" {
+        MotorRole::DriveWheel
+    } else {
+        MotorRole::Steering
+    };
+    let id = d
+        .node_id
+        .ok_or_else(|| bad("profile = \"cia402\" needs node_id".into()))?;
+    let drv = Cia402VelocityDriver::new(&d.name, role, id, d.heartbeat_timeout_ms.unwrap_or(0))
+        .map_err(bad)?;
+    Ok(Box::new(drv))
 }
 
 /// The calibration file of device `name`, loaded and checked (three axes, a
@@ -127,7 +198,8 @@ pub fn dbc_senders(sc: &LoadedScenario) -> Vec<&'static str> {
         ("robot_steer", "RobotSteer"),
         ("robot_pose", "RobotPose"),
     ] {
-        if sc.has_device(kind) {
+        // A CiA 402 drive sends PDOs, not its DBC frames ([`bus_plan`]).
+        if sc.has_device(kind) && sc.cia402(kind).is_none() {
             s.push(node);
         }
     }
@@ -325,9 +397,24 @@ pub fn robot_world(sc: &LoadedScenario) -> Result<Option<RobotWorld>, BenchError
         cycle_s: 1.0 / sc.scenario.cycle_hz,
         seed: sc.scenario.seed,
     };
-    RobotWorld::new(cfg)
-        .map(Some)
-        .map_err(|e| BenchError::Scenario(format!("{}: [emulator]: {e}", sc.origin)))
+    let world = RobotWorld::new(cfg)
+        .map_err(|e| BenchError::Scenario(format!("{}: [emulator]: {e}", sc.origin)))?;
+    // CiA 402 drives (issue 8): both motors or neither.
+    match (sc.cia402("robot_drive"), sc.cia402("robot_steer")) {
+        (None, None) => Ok(Some(world)),
+        (Some(dr), Some(st)) => {
+            let id = |d: &crate::scenario::DeviceDecl| d.node_id.unwrap_or(0);
+            // CSV only: the position gain (CSP) is unused.
+            world
+                .with_canopen_drives(id(dr), id(st), 1.0)
+                .map(Some)
+                .map_err(|e| BenchError::Scenario(format!("{}: cia402 drives: {e}", sc.origin)))
+        }
+        _ => Err(BenchError::Scenario(format!(
+            "{}: profile = \"cia402\" on one robot motor only: give it to robot_drive and robot_steer",
+            sc.origin
+        ))),
+    }
 }
 
 /// The MIVIDA experiment's platform (six PMAs and the payload accelerometer

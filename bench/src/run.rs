@@ -260,7 +260,7 @@ async fn run_inner(
         bitrate_bps: s.bus.bitrate_bps,
         data_bitrate_bps: s.bus.data_bitrate_bps,
     };
-    let plan = busload::plan(&graph::dbc_senders(&sc), s.cycle_hz, timing, s.bus.fd);
+    let plan = graph::bus_plan(&sc, timing);
     if !s.bus.fd && plan.load_pct > busload::MAX_CLASSIC_LOAD_PCT {
         return Err(BenchError::Scenario(format!(
             "{}: planned bus load {:.1} % of {} bit/s exceeds {} % for classic CAN ({:.0} bits per cycle): \

@@ -24,6 +24,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         include_str!("../../scenarios/robot-state-feedback.toml"),
     ),
     (
+        "robot-canopen",
+        include_str!("../../scenarios/robot-canopen.toml"),
+    ),
+    (
         "robot-output-feedback",
         include_str!("../../scenarios/robot-output-feedback.toml"),
     ),
@@ -97,6 +101,16 @@ pub struct DeviceDecl {
     /// a relative path is taken from the working directory.
     #[serde(default)]
     pub calibration: Option<String>,
+    /// Device profile: absent for the private DBC, `"cia402"` for a CANopen
+    /// CiA 402 drive (robot_drive, robot_steer; docs/canopen.md).
+    #[serde(default)]
+    pub profile: Option<String>,
+    /// CANopen node ID (1..=127) of a `profile = "cia402"` device.
+    #[serde(default)]
+    pub node_id: Option<u32>,
+    /// CANopen heartbeat consumer time, ms (0: not watched), of a `cia402` device.
+    #[serde(default)]
+    pub heartbeat_timeout_ms: Option<u64>,
 }
 
 /// The bus the scenario runs on (the backend is chosen on the command line).
@@ -234,6 +248,13 @@ impl LoadedScenario {
             .devices
             .iter()
             .any(|d| d.kind == kind && d.source == DeviceSource::Emulated)
+    }
+    /// The `profile = "cia402"` device of `kind`, if any.
+    pub fn cia402(&self, kind: &str) -> Option<&DeviceDecl> {
+        self.scenario
+            .devices
+            .iter()
+            .find(|d| d.kind == kind && d.profile.as_deref() == Some("cia402"))
     }
     /// Is the device in the scenario at all?
     pub fn has_device(&self, kind: &str) -> bool {

@@ -5,6 +5,7 @@ Prints one JSON object with what it measured; exits 1 on any failure.
 """
 import json
 import sys
+import threading
 import time
 
 import canopen
@@ -22,9 +23,15 @@ net.connect(interface="udp_multicast", channel=group, port=port)
 try:
     node = canopen.BaseNode402(node_id, eds)
     net.add_node(node)
-    # Reset the node and wait for its boot-up (the device answers NMT).
+    # Reset the node and wait for its boot-up (the device answers NMT). The
+    # listener is in place before the command: `wait_for_bootup` after the
+    # command can miss a boot-up that comes back within microseconds.
+    booted = threading.Event()
+    net.subscribe(0x700 + node_id, lambda cob, data, ts: data == b"\x00" and booted.set())
     node.nmt.state = "RESET"
-    node.nmt.wait_for_bootup(5)
+    if not booted.wait(5):
+        raise SystemExit("no boot-up after NMT reset")
+    time.sleep(0.05)
     out["after_reset"] = node.nmt.state
 
     out["device_type"] = node.sdo.upload(0x1000, 0).hex()

@@ -287,3 +287,50 @@ fn bench_master_finds_and_drives_a_python_canopen_local_node() {
         "{r}"
     );
 }
+
+fn run_sim(dir: &std::path::Path, scenario: &str) -> serde_json::Value {
+    let out = dir.join(scenario);
+    let o = common::bench(&[
+        "run",
+        scenario,
+        "--bus",
+        "sim",
+        "--sim-time",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap_or_default(),
+    ]);
+    assert!(o.status.success(), "{}", common::text(&o));
+    common::summary(&out)
+}
+
+fn metric(s: &serde_json::Value, name: &str) -> f64 {
+    s["metrics"][name]["value"].as_f64().unwrap_or(f64::NAN)
+}
+
+/// robot-canopen (CiA 402 drives) gives the tracking metrics of
+/// robot-state-feedback (private DBC): cost within 2 %, residue within 5 %,
+/// final tracking error within 1 mm, every bound of the scenario met.
+#[test]
+fn robot_canopen_tracks_as_the_private_protocol_does() {
+    let d = tempfile::tempdir().expect("tempdir");
+    let dbc = run_sim(d.path(), "robot-state-feedback");
+    let co = run_sim(d.path(), "robot-canopen");
+    assert_eq!(co["pass"], true, "{}", co["metrics"]);
+    for (name, rel, abs) in [
+        ("cost_near_optimal", 0.02, 0.0),
+        ("residue_near_optimal", 0.05, 0.0),
+        ("final_tracking_error", 0.0, 1e-3),
+    ] {
+        let (a, b) = (metric(&dbc, name), metric(&co, name));
+        eprintln!("{name}: private DBC {a:.6e}, CiA 402 {b:.6e}");
+        assert!((a - b).abs() <= rel * a.abs() + abs, "{name}: {a} vs {b}");
+    }
+    // The planned load counts the PDOs and heartbeats instead of the DBC motor frames.
+    let bl = common::bench(&["busload", "robot-canopen"]);
+    let t = String::from_utf8_lossy(&bl.stdout).to_string();
+    assert!(
+        t.contains("CANopen TPDO2") && !t.contains("ROBOT_DRIVE_FB"),
+        "{t}"
+    );
+}

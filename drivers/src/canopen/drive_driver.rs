@@ -173,7 +173,22 @@ impl Link {
     /// This cycle's controlword: one power-up step while enabled, quick stop
     /// (then shutdown) while disabled.
     fn controlword(&mut self, enable: bool) -> u16 {
-        let cw = match (enable, self.state) {
+        self.last_cw = self.controlword_inner(enable);
+        self.last_cw
+    }
+
+    /// NMT start for this node while its TPDOs have not been heard: the
+    /// start-up of a drive that booted into pre-operational.
+    fn start_if_silent(&self, out: &mut Outbox) {
+        if self.state.is_none() {
+            if let Ok(f) = CanFrame::new(super::NMT_COB_ID, &[0x01, self.node_id]) {
+                out.push(f);
+            }
+        }
+    }
+
+    fn controlword_inner(&self, enable: bool) -> u16 {
+        match (enable, self.state) {
             (true, Some(s)) => {
                 power_up_step(s, self.last_cw).unwrap_or(Command::SwitchOnEnable.controlword())
             }
@@ -182,9 +197,7 @@ impl Link {
                 Command::QuickStop.controlword()
             }
             (false, _) => Command::Shutdown.controlword(),
-        };
-        self.last_cw = cw;
-        cw
+        }
     }
 
     fn push(&self, out: &mut Outbox, base: u32, data: &[u8]) {
@@ -295,6 +308,7 @@ impl DeviceDriver for Cia402VelocityDriver {
     fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
         let rate = commands.first().copied().unwrap_or(f64::NAN);
         let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && rate.is_finite();
+        self.link.start_if_silent(out);
         let cw = self.link.controlword(enable);
         let target = if enable { saturate_i32(rate * 1e3) } else { 0 };
         let mut d = [0u8; 6];
@@ -397,6 +411,7 @@ impl DeviceDriver for Cia402FinDriver {
     fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
         let angle = commands.first().copied().unwrap_or(f64::NAN);
         let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && angle.is_finite();
+        self.link.start_if_silent(out);
         let cw = self.link.controlword(enable);
         let mut d = [0u8; 6];
         d[..2].copy_from_slice(&cw.to_le_bytes());

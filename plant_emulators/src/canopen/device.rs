@@ -330,7 +330,7 @@ impl<A: Application> BusNode for CanopenDevice<A> {
 
     fn on_frame(&mut self, rx: &RxFrame, out: &mut Outbox) {
         let f = &rx.frame;
-        if f.is_extended() || f.is_error() || f.is_fd() || f.id() > 0x7FF {
+        if f.is_extended() || f.is_error() || f.len() > 8 || f.id() > 0x7FF {
             return;
         }
         let cob = f.id() as u16;

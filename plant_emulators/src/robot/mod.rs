@@ -179,9 +179,62 @@ pub struct RobotWorld {
     stop_latch: bool,
     stats: RobotStats,
     events: EventQueue,
+    /// The drive-wheel and steering motors as CiA 402 drives (issue 8), or
+    /// None for the private-DBC motors.
+    canopen: Option<Box<CanopenMotors>>,
+}
+
+/// The robot's two motors as emulated CiA 402 drives ([`crate::canopen`]).
+pub struct CanopenMotors {
+    /// The drive-wheel motor's drive.
+    pub drive: crate::canopen::CanopenDevice<crate::canopen::Cia402Drive>,
+    /// The steering motor's drive.
+    pub steer: crate::canopen::CanopenDevice<crate::canopen::Cia402Drive>,
+    scratch: Outbox,
 }
 
 impl RobotWorld {
+    /// The same world with its motors as CiA 402 drives `drive_node` and
+    /// `steer_node` (CSV, PDOs as in `eds/hilbench-drive.eds`), each with the
+    /// motor model of `[emulator.drive]` / `[emulator.steer]` at `step_s`.
+    /// The pose sensor stays on the private DBC.
+    pub fn with_canopen_drives(
+        mut self,
+        drive_node: u32,
+        steer_node: u32,
+        position_gain_per_s: f64,
+    ) -> Result<Self, crate::canopen::DeviceError> {
+        let p = &self.cfg.params;
+        let mk = |name: &str, id: u32, motor: &MotorParams| {
+            crate::canopen::drive_node(
+                name,
+                id,
+                crate::canopen::DriveParams {
+                    motor: motor.clone(),
+                    step_s: p.step_s,
+                    position_gain_per_s,
+                },
+            )
+        };
+        let drive = mk("robot_drive", drive_node, &p.drive)?;
+        let steer = mk("robot_steer", steer_node, &p.steer)?;
+        self.canopen = Some(Box::new(CanopenMotors {
+            drive,
+            steer,
+            scratch: Outbox::new(),
+        }));
+        Ok(self)
+    }
+
+    fn flush_canopen(&mut self, out: &mut Outbox) {
+        if let Some(c) = self.canopen.as_mut() {
+            for f in c.scratch.frames() {
+                out.push(*f);
+            }
+            c.scratch.clear();
+        }
+    }
+
     /// Robot at its initial pose, drives at rest. Fails naming the bad field.
     pub fn new(cfg: RobotConfig) -> Result<Self, ParamError> {
         cfg.params.validate()?;
@@ -216,6 +269,7 @@ impl RobotWorld {
             stop_latch: false,
             stats: RobotStats::default(),
             events: EventQueue::new(),
+            canopen: None,
             cfg,
         })
     }
@@ -267,11 +321,20 @@ impl RobotWorld {
         let target = (t_ns - origin) / self.step_ns;
         let h = self.cfg.params.step_s;
         while self.steps < target {
-            self.drive.step(h);
-            self.steer.step(h);
-            let stop = self
-                .car
-                .step(self.drive.rate_radps(), self.steer.rate_radps(), h);
+            let (wheel, steer) = match self.canopen.as_mut() {
+                Some(c) => {
+                    let t = origin + (self.steps + 1) * self.step_ns;
+                    c.drive.advance_to(t, &mut c.scratch);
+                    c.steer.advance_to(t, &mut c.scratch);
+                    (c.drive.app().rate_radps(), c.steer.app().rate_radps())
+                }
+                None => {
+                    self.drive.step(h);
+                    self.steer.step(h);
+                    (self.drive.rate_radps(), self.steer.rate_radps())
+                }
+            };
+            let stop = self.car.step(wheel, steer, h);
             if stop {
                 self.stats.steer_stop_steps += 1;
             }
@@ -288,12 +351,15 @@ impl RobotWorld {
 
     fn on_sync(&mut self, out: &mut Outbox) {
         self.stats.syncs += 1;
-        for i in 0..2 {
-            let ev = self.ch[i].on_sync();
-            self.push(ev);
+        let dbc_motors = self.canopen.is_none();
+        if dbc_motors {
+            for i in 0..2 {
+                let ev = self.ch[i].on_sync();
+                self.push(ev);
+            }
+            self.apply();
         }
-        self.apply();
-        if self.cfg.emulate[0] {
+        if self.cfg.emulate[0] && dbc_motors {
             let fb = RobotDriveFb {
                 drive_safe_state: self.ch[0].safe_state(),
                 drive_at_limit: self.drive.at_limit(),
@@ -303,7 +369,7 @@ impl RobotWorld {
             let c = self.next_counter(0);
             out.push(fb.encode(c));
         }
-        if self.cfg.emulate[1] {
+        if self.cfg.emulate[1] && dbc_motors {
             let cpr = self.cfg.params.steer.counts_per_rev;
             let counts = (self.car.pose[3] * cpr / std::f64::consts::TAU).floor();
             let fb = RobotSteerFb {
@@ -390,8 +456,13 @@ impl BusNode for RobotWorld {
         "robot"
     }
 
-    fn advance_to(&mut self, t_ns: u64, _out: &mut Outbox) {
+    fn advance_to(&mut self, t_ns: u64, out: &mut Outbox) {
         self.physics_to(t_ns);
+        if self.canopen.is_some() {
+            // CiA 402 drives: their own heartbeat and state machine, no DBC watchdog.
+            self.flush_canopen(out);
+            return;
+        }
         for i in 0..2 {
             // Backstop should SYNC stop: no valid command for watchdog_cycles + 1 cycles.
             if self.ch[i]
@@ -411,6 +482,15 @@ impl BusNode for RobotWorld {
         self.physics_to(rx.mono_ns);
         let f = &rx.frame;
         if f.is_error() || f.is_extended() {
+            return;
+        }
+        if let Some(c) = self.canopen.as_mut() {
+            c.drive.on_frame(rx, &mut c.scratch);
+            c.steer.on_frame(rx, &mut c.scratch);
+            self.flush_canopen(out);
+            if f.id() == Sync::ID && !f.is_remote() {
+                self.on_sync(out);
+            }
             return;
         }
         if f.id() == Sync::ID {
