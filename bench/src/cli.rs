@@ -185,6 +185,11 @@ enum Command {
         /// The DBC file.
         file: PathBuf,
     },
+    /// CANopen tools: scan the bus, SDO read/write, NMT commands.
+    Canopen {
+        #[command(subcommand)]
+        cmd: crate::canopen_cli::CanopenCmd,
+    },
 }
 
 /// Parse the command line, run, and exit with the documented status.
@@ -521,7 +526,7 @@ fn real_main() -> Result<i32> {
                 bitrate_bps: s.bus.bitrate_bps,
                 data_bitrate_bps: s.bus.data_bitrate_bps,
             };
-            let p = crate::busload::plan(&crate::graph::dbc_senders(&sc), s.cycle_hz, t, s.bus.fd);
+            let p = crate::graph::bus_plan(&sc, t);
             for m in &p.messages {
                 println!(
                     "{:<10} 0x{:03X}  {:>5.1} bits x {:.2}/cycle",
@@ -543,6 +548,7 @@ fn real_main() -> Result<i32> {
             );
             Ok(0)
         }
+        Command::Canopen { cmd } => crate::canopen_cli::run(cmd),
         Command::CheckDbc { file } => {
             let spec = drivers::protocol::dbc::load_dbc(&file)?;
             println!("{}: ok, {} messages", file.display(), spec.messages.len());
