@@ -141,10 +141,11 @@ enum Command {
         quiet: bool,
     },
     /// Offline controller design: `autopilot` (the missile pitch autopilot's
-    /// Glover–McFarlane designs in observer form). Writes DIR/controller.json,
+    /// Glover–McFarlane designs in observer form) or `mivida` (the data-driven
+    /// LPV controller, `--frf FRF.json`). Writes DIR/controller.json,
     /// DIR/summary.json and DIR/report.md.
     Design {
-        /// What to design: `autopilot`.
+        /// What to design: `autopilot` or `mivida`.
         kind: String,
         /// Design configuration TOML (default: the built-in designs/autopilot.toml).
         #[arg(long)]
@@ -152,6 +153,9 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out/design")]
         out: PathBuf,
+        /// FRF file to design from (`mivida`: `bench identify`'s frf.json; p1.json beside it is used too).
+        #[arg(long)]
+        frf: Option<PathBuf>,
     },
     /// Export a record's frames as candump -L lines (replayable with canplayer).
     Export {
@@ -302,9 +306,44 @@ fn real_main() -> Result<i32> {
             println!("outputs in {}", out.display());
             Ok(if summary.pass { 0 } else { 1 })
         }
-        Command::Design { kind, config, out } => {
+        Command::Design {
+            kind,
+            config,
+            out,
+            frf,
+        } => {
+            if kind == "mivida" {
+                use crate::design::mivida::{run, MividaDesignConfig, DEFAULT_CONFIG};
+                let Some(frf) = frf else {
+                    anyhow::bail!(
+                        "bench design mivida needs --frf FRF.json (from bench identify mivida)"
+                    );
+                };
+                let (text, origin) = match &config {
+                    Some(p) => (
+                        std::fs::read_to_string(p)
+                            .with_context(|| format!("cannot read {}", p.display()))?,
+                        p.display().to_string(),
+                    ),
+                    None => (
+                        DEFAULT_CONFIG.to_string(),
+                        "builtin:designs/mivida.toml".into(),
+                    ),
+                };
+                let cfg = MividaDesignConfig::parse(&text, &origin)?;
+                let d = run(&cfg, &frf, &out, |m| eprintln!("{m}"))?;
+                println!("{}", serde_json::to_string_pretty(&d.summary["metrics"])?);
+                println!("outputs in {}", out.display());
+                return Ok(
+                    if d.summary["metrics"]["certificate_ok"].as_bool() == Some(true) {
+                        0
+                    } else {
+                        1
+                    },
+                );
+            }
             if kind != "autopilot" {
-                anyhow::bail!("unknown design '{kind}' (known: autopilot)");
+                anyhow::bail!("unknown design '{kind}' (known: autopilot, mivida)");
             }
             use crate::design::autopilot::{run, AutopilotDesignConfig, DEFAULT_CONFIG};
             let (text, origin) = match &config {

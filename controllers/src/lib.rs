@@ -18,6 +18,7 @@ extern crate openblas_src;
 pub mod autopilot;
 pub mod excitation;
 pub mod fin_position;
+pub mod lpv;
 pub mod metrics;
 pub mod params;
 pub mod reference;

@@ -3,5 +3,8 @@
 //!
 //! - [`autopilot`]: the missile pitch autopilot's local Glover–McFarlane
 //!   designs in observer form (issue 5).
+//! - [`mivida`]: the MIVIDA data-driven LPV controller (issue 4), report in [`mivida_report`].
 
 pub mod autopilot;
+pub mod mivida;
+pub mod mivida_report;

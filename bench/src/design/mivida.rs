@@ -1,0 +1,733 @@
+//! `bench design mivida --frf FRF.json`: the data-driven LPV controller of
+//! the MIVIDA paper (sections III, IV-A; issue 4) from identified FRF data:
+//! the no-rate baseline (ref. [17]), Algorithm 1 (rate-bounded) and
+//! Algorithm 2 (full multiplier, K fixed), each certified on a grid ten times
+//! finer than its design grid on the emulator's exact FRF, with frozen-θ
+//! closed-loop eigenvalues of the emulator's linearised model.
+//! Writes DIR/controller.json (docs/mivida-controller-format.md),
+//! DIR/summary.json and DIR/design-report.html.
+
+use std::path::Path;
+use std::time::Instant;
+
+use controllers::lpv::sdp::SolveOptions;
+use controllers::lpv::{
+    self, algorithm1, algorithm2, certify, grid, Alg1Config, Alg1Result, Alg2Config, Certificate,
+    CertifyConfig, Channel, Controller, DesignData, DiscreteStateSpace, Multiplier, Notch,
+};
+use nalgebra::{Complex, DMatrix};
+use plant_emulators::mivida::{self, MividaParams, PlatformModel, SensorModel};
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use crate::BenchError;
+
+/// The built-in configuration.
+pub const DEFAULT_CONFIG: &str = include_str!("../../../designs/mivida.toml");
+
+/// designs/mivida.toml.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MividaDesignConfig {
+    /// Scenario whose `[emulator]` gives the certificate's exact model.
+    pub scenario: String,
+    /// Use P1 (p1.json beside the FRF file).
+    pub use_p1: bool,
+    /// β of eq. (10).
+    pub beta: f64,
+    /// ρ̄, Hz.
+    pub rho_bar_hz: f64,
+    /// Order n.
+    pub order: usize,
+    /// ζ, Hz per sample.
+    pub zeta_hz: f64,
+    /// η₀, Hz: the smallest η that counts as a design.
+    pub eta0_hz: f64,
+    /// W, dB.
+    pub w_db: f64,
+    /// g_min (scaled units).
+    pub g_min: f64,
+    /// Algorithm 1's iterations at most.
+    pub max_iter: usize,
+    /// Relative η growth that stops Algorithm 1.
+    pub eps_rel: f64,
+    /// Linear base grid points.
+    pub n_base: usize,
+    /// Packed band round ρ̄: half-width, Hz.
+    pub notch_span_hz: f64,
+    /// Its spacing, Hz.
+    pub notch_step_hz: f64,
+    /// Modes packed.
+    pub max_modes: usize,
+    /// Half-width round a mode, Hz.
+    pub mode_span_hz: f64,
+    /// Spacing round a mode, Hz.
+    pub mode_step_hz: f64,
+    /// Fine-check factor.
+    pub fine_factor: usize,
+    /// Violator rounds per iteration.
+    pub max_refinements: usize,
+    /// Violators per round.
+    pub add_per_refinement: usize,
+    /// Accepted relative violation.
+    pub violation_tol: f64,
+    /// Certificate frequencies at least.
+    pub n_cert_min: usize,
+    /// Certificate band start, Hz.
+    pub cert_lo_hz: f64,
+    /// Certificate band end, Hz.
+    pub cert_hi_hz: f64,
+    /// Frozen θ values on the interval.
+    pub frozen_count: usize,
+    /// Algorithm 2's relative bisection tolerance.
+    pub alg2_rel_tol: f64,
+    /// Algorithm 2's largest η tried, Hz.
+    pub alg2_eta_max_hz: f64,
+    /// clarabel's chordal decomposition.
+    pub chordal: bool,
+    /// Output saturation per channel, N.
+    pub force_limit_n: f64,
+}
+
+fn cfg_err(origin: &str, field: &str, msg: String) -> BenchError {
+    BenchError::Config(format!("{origin}: field {field}: {msg}"))
+}
+
+impl MividaDesignConfig {
+    /// Parse and check; errors name the file and the field.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, BenchError> {
+        let c: MividaDesignConfig =
+            toml::from_str(text).map_err(|e| BenchError::Config(format!("{origin}: {e}")))?;
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(cfg_err(origin, name, format!("{v} must be finite and > 0")))
+            }
+        };
+        if !(c.beta > 0.0 && c.beta < 1.0) {
+            return Err(cfg_err(
+                origin,
+                "beta",
+                format!("{} must be in (0, 1)", c.beta),
+            ));
+        }
+        for (n, v) in [
+            ("rho_bar_hz", c.rho_bar_hz),
+            ("zeta_hz", c.zeta_hz),
+            ("eta0_hz", c.eta0_hz),
+            ("g_min", c.g_min),
+            ("eps_rel", c.eps_rel),
+            ("notch_span_hz", c.notch_span_hz),
+            ("notch_step_hz", c.notch_step_hz),
+            ("mode_span_hz", c.mode_span_hz),
+            ("mode_step_hz", c.mode_step_hz),
+            ("violation_tol", c.violation_tol),
+            ("cert_lo_hz", c.cert_lo_hz),
+            ("cert_hi_hz", c.cert_hi_hz),
+            ("alg2_rel_tol", c.alg2_rel_tol),
+            ("alg2_eta_max_hz", c.alg2_eta_max_hz),
+            ("force_limit_n", c.force_limit_n),
+        ] {
+            pos(n, v)?;
+        }
+        if !c.w_db.is_finite() {
+            return Err(cfg_err(origin, "w_db", "must be finite".into()));
+        }
+        if c.order == 0 || c.order > 60 {
+            return Err(cfg_err(
+                origin,
+                "order",
+                format!("{} must be in 1..=60", c.order),
+            ));
+        }
+        if c.n_base < 2 * c.order + 1 {
+            return Err(cfg_err(
+                origin,
+                "n_base",
+                format!("{} < 2·order + 1 = {}", c.n_base, 2 * c.order + 1),
+            ));
+        }
+        if c.max_iter == 0 || c.fine_factor < 2 || c.frozen_count < 2 {
+            return Err(cfg_err(
+                origin,
+                "max_iter/fine_factor/frozen_count",
+                "max_iter ≥ 1, fine_factor ≥ 2, frozen_count ≥ 2".into(),
+            ));
+        }
+        if c.cert_hi_hz <= c.cert_lo_hz {
+            return Err(cfg_err(
+                origin,
+                "cert_hi_hz",
+                "must exceed cert_lo_hz".into(),
+            ));
+        }
+        Ok(c)
+    }
+
+    fn alg1(&self, channel: Channel) -> Alg1Config {
+        Alg1Config {
+            order: self.order,
+            channel,
+            w: 10f64.powf(self.w_db / 20.0),
+            g_min: self.g_min,
+            max_iter: self.max_iter,
+            eps_rel: self.eps_rel,
+            grid: grid::GridConfig {
+                n_base: self.n_base,
+                notch_span_hz: self.notch_span_hz,
+                notch_step_hz: self.notch_step_hz,
+                max_modes: self.max_modes,
+                mode_span_hz: self.mode_span_hz,
+                mode_step_hz: self.mode_step_hz,
+            },
+            fine_factor: self.fine_factor,
+            max_refinements: self.max_refinements,
+            add_per_refinement: self.add_per_refinement,
+            violation_tol: self.violation_tol,
+            solve: self.solve(),
+        }
+    }
+
+    fn solve(&self) -> SolveOptions {
+        SolveOptions {
+            chordal: self.chordal,
+            ..SolveOptions::default()
+        }
+    }
+}
+
+const FORCES: [&str; 3] = ["force_x_n", "force_y_n", "force_z_n"];
+const ACCELS: [&str; 3] = ["accel_x_mps2", "accel_y_mps2", "accel_z_mps2"];
+const CMDS: [&str; 3] = ["force_x_cmd_n", "force_y_cmd_n", "force_z_cmd_n"];
+
+/// P2 (and P1) from the FRF files, in the model's channel order.
+pub fn load_data(frf_path: &Path, use_p1: bool) -> Result<(DesignData, String), BenchError> {
+    let file = frf_path.display().to_string();
+    let p2f =
+        calibration::frf_file::load(frf_path).map_err(|e| BenchError::Config(format!("{e}")))?;
+    let pos = |list: &[calibration::frf::Channel], name: &str, field: &str| {
+        list.iter()
+            .position(|c| c.name == name)
+            .ok_or_else(|| BenchError::Config(format!("{file}: field {field}: no channel {name}")))
+    };
+    let rows: Vec<usize> = ACCELS
+        .iter()
+        .map(|n| pos(&p2f.outputs, n, "outputs"))
+        .collect::<Result<_, _>>()?;
+    let cols: Vec<usize> = FORCES
+        .iter()
+        .map(|n| pos(&p2f.inputs, n, "inputs"))
+        .collect::<Result<_, _>>()?;
+    let nf = p2f.frequencies_hz.len();
+    let p2: Vec<lpv::CMat> = (0..nf)
+        .map(|f| DMatrix::from_fn(3, 3, |i, j| p2f.at(f, rows[i], cols[j])))
+        .collect();
+    let mut p1 = Vec::new();
+    let mut note = format!("P2 from {file} ({nf} lines)");
+    if use_p1 {
+        let p1_path = frf_path.with_file_name("p1.json");
+        if p1_path.exists() {
+            let f1 = calibration::frf_file::load(&p1_path)
+                .map_err(|e| BenchError::Config(format!("{e}")))?;
+            let f1file = p1_path.display().to_string();
+            if f1.frequencies_hz.len() < 2 {
+                return Err(BenchError::Config(format!(
+                    "{f1file}: field frequencies_hz: fewer than 2 lines"
+                )));
+            }
+            let r1: Vec<usize> = ACCELS
+                .iter()
+                .map(|n| {
+                    f1.outputs.iter().position(|c| c.name == *n).ok_or_else(|| {
+                        BenchError::Config(format!("{f1file}: field outputs: no channel {n}"))
+                    })
+                })
+                .collect::<Result<_, _>>()?;
+            let nd = f1.n_inputs();
+            // P1 onto P2's grid: linear inside P1's band (delay phase taken
+            // out), held at the nearest edge outside it (conservative for a
+            // disturbance path that falls off with frequency).
+            let g1 = &f1.frequencies_hz;
+            let raw: Vec<lpv::CMat> = (0..g1.len())
+                .map(|f| DMatrix::from_fn(3, nd, |i, j| f1.at(f, r1[i], j)))
+                .collect();
+            let ts = 1.0 / p2f.sample_rate_hz;
+            p1 = p2f
+                .frequencies_hz
+                .iter()
+                .map(|&f| {
+                    let fc = f.clamp(g1[0], g1[g1.len() - 1]);
+                    let k = g1.partition_point(|&x| x <= fc).clamp(1, g1.len() - 1);
+                    let a = ((fc - g1[k - 1]) / (g1[k] - g1[k - 1])).clamp(0.0, 1.0);
+                    let ph = |x: f64| Complex::from_polar(1.0, 2.0 * std::f64::consts::PI * x * ts);
+                    (&raw[k - 1] * (ph(g1[k - 1]) * (1.0 - a)) + &raw[k] * (ph(g1[k]) * a))
+                        * ph(-fc)
+                })
+                .collect();
+            note.push_str(&format!(
+                ", P1 from {f1file} ({} lines, {}–{} Hz, held outside)",
+                g1.len(),
+                g1[0],
+                g1[g1.len() - 1]
+            ));
+        } else {
+            note.push_str(", no p1.json: performance on the sensitivity");
+        }
+    }
+    let data = DesignData::new(1.0 / p2f.sample_rate_hz, p2f.frequencies_hz.clone(), p2, p1)
+        .map_err(|e| BenchError::Config(format!("{file}: {e}")))?;
+    Ok((data, note))
+}
+
+/// The emulator's exact model: discrete P2 (ZOH + one cycle of bus delay) and
+/// the exact FRFs on any grid.
+pub struct ExactPlant {
+    /// Parameters of the scenario's [emulator].
+    pub params: MividaParams,
+    /// Cycle, s.
+    pub cycle_s: f64,
+    /// x⁺ = A x + B u, y = C x (the delay as states).
+    pub ss: DiscreteStateSpace,
+}
+
+impl ExactPlant {
+    /// From the scenario.
+    pub fn load(scenario: &str) -> Result<Self, BenchError> {
+        let sc =
+            crate::scenario::load(scenario).map_err(|e| BenchError::Scenario(e.to_string()))?;
+        let params: MividaParams =
+            crate::graph::parse_table(&sc, "emulator", &sc.scenario.emulator)?;
+        let cycle_s = 1.0 / sc.scenario.cycle_hz;
+        let m = PlatformModel::new(&params)
+            .map_err(|e| BenchError::Scenario(format!("{}: [emulator]: {e}", sc.origin)))?;
+        let lm = m
+            .linearised(SensorModel::Measured)
+            .with_allocation(m.allocation_a_per_n());
+        // Force inputs are columns 1..4 (column 0: the shaker).
+        let b = lm.b.columns(1, 3).into_owned();
+        let d = lm.d.columns(1, 3).into_owned();
+        let n = lm.a.nrows();
+        let mut aug = DMatrix::<f64>::zeros(n + 3, n + 3);
+        aug.view_mut((0, 0), (n, n)).copy_from(&(&lm.a * cycle_s));
+        aug.view_mut((0, n), (n, 3)).copy_from(&(&b * cycle_s));
+        let e = aug.exp();
+        let phi = e.view((0, 0), (n, n)).into_owned();
+        let gam = e.view((0, n), (n, 3)).into_owned();
+        // States [x; u_d], u_d(k) = u(k−1): x⁺ = Φx + Γu_d, y = Cx + D u_d.
+        let mut a = DMatrix::zeros(n + 3, n + 3);
+        a.view_mut((0, 0), (n, n)).copy_from(&phi);
+        a.view_mut((0, n), (n, 3)).copy_from(&gam);
+        let mut bb = DMatrix::zeros(n + 3, 3);
+        bb.view_mut((n, 0), (3, 3))
+            .copy_from(&DMatrix::identity(3, 3));
+        let mut c = DMatrix::zeros(3, n + 3);
+        c.view_mut((0, 0), (3, n)).copy_from(&lm.c);
+        c.view_mut((0, n), (3, 3)).copy_from(&d);
+        Ok(ExactPlant {
+            params,
+            cycle_s,
+            ss: DiscreteStateSpace { a, b: bb, c },
+        })
+    }
+
+    /// Exact P2 and commanded P1 on `freqs_hz`.
+    pub fn frf(&self, freqs_hz: &[f64]) -> Result<(Vec<lpv::CMat>, Vec<lpv::CMat>), BenchError> {
+        let t = mivida::true_frf(&self.params, freqs_hz, self.cycle_s, self.cycle_s)
+            .map_err(|e| BenchError::Scenario(format!("[emulator]: {e}")))?;
+        Ok((t.p2, t.p1_commanded))
+    }
+}
+
+/// One certified design.
+pub struct Certified {
+    /// Which (no-rate / alg1 / alg2).
+    pub name: &'static str,
+    /// The certificate.
+    pub cert: Certificate,
+    /// Grid it was checked on, Hz.
+    pub grid_hz: Vec<f64>,
+}
+
+/// Everything a run produced.
+pub struct MividaDesign {
+    /// The no-rate baseline.
+    pub norate: Alg1Result,
+    /// Algorithm 1.
+    pub alg1: Alg1Result,
+    /// Algorithm 2's η, Hz, and its multiplier.
+    pub alg2: Option<(f64, Multiplier, Vec<(f64, bool, f64)>)>,
+    /// Certificates: no-rate, Algorithm 1, Algorithm 2.
+    pub certs: Vec<Certified>,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Peak resident memory, MB.
+    pub peak_rss_mb: f64,
+    /// summary.json.
+    pub summary: Value,
+}
+
+/// Peak resident set size of this process, MB (getrusage ru_maxrss, kB on Linux).
+pub fn peak_rss_mb() -> f64 {
+    // SAFETY: getrusage writes into the zeroed struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let r = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    if r == 0 {
+        ru.ru_maxrss as f64 / 1024.0
+    } else {
+        f64::NAN
+    }
+}
+
+fn cert_grid(cfg: &MividaDesignConfig, design_grid: &[f64]) -> Vec<f64> {
+    let mut g = grid::refine(design_grid, cfg.fine_factor, cfg.cert_lo_hz, cfg.cert_hi_hz);
+    let n = cfg.n_cert_min.max(2);
+    g.extend(
+        (0..n).map(|i| {
+            cfg.cert_lo_hz + (cfg.cert_hi_hz - cfg.cert_lo_hz) * i as f64 / (n - 1) as f64
+        }),
+    );
+    grid::tidy(g, cfg.cert_lo_hz, cfg.cert_hi_hz)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_cert(
+    name: &'static str,
+    cfg: &MividaDesignConfig,
+    notch: &Notch,
+    plant: &ExactPlant,
+    data: &DesignData,
+    k: &Controller,
+    mult: &Multiplier,
+    channel: Channel,
+    design_grid: &[f64],
+) -> Result<Certified, BenchError> {
+    let g = cert_grid(cfg, design_grid);
+    let (p2, p1) = plant.frf(&g)?;
+    let (p1, w) = if data.p1.first().map(|p| p.ncols()) == p1.first().map(|p| p.ncols())
+        && cfg.use_p1
+        && data.p1[0] != DMatrix::identity(3, 3)
+    {
+        (p1, 10f64.powf(cfg.w_db / 20.0))
+    } else {
+        (
+            vec![DMatrix::identity(3, 3); g.len()],
+            10f64.powf(cfg.w_db / 20.0),
+        )
+    };
+    let cc = CertifyConfig {
+        channel,
+        w,
+        p1_scale: data.p1_scale,
+        frozen_count: cfg.frozen_count,
+    };
+    let cert = certify(notch, &g, &p2, &p1, k, mult, Some(&plant.ss), &cc)
+        .map_err(|e| BenchError::Config(format!("certificate ({name}): {e}")))?;
+    Ok(Certified {
+        name,
+        cert,
+        grid_hz: g,
+    })
+}
+
+/// Run the whole design and write DIR.
+pub fn run(
+    cfg: &MividaDesignConfig,
+    frf_path: &Path,
+    out: &Path,
+    mut log: impl FnMut(&str),
+) -> Result<MividaDesign, BenchError> {
+    let t0 = Instant::now();
+    std::fs::create_dir_all(out).map_err(|e| BenchError::Io(format!("{}: {e}", out.display())))?;
+    let (data, note) = load_data(frf_path, cfg.use_p1)?;
+    log(&note);
+    let plant = ExactPlant::load(&cfg.scenario)?;
+    let notch = Notch {
+        beta: cfg.beta,
+        rho_bar_hz: cfg.rho_bar_hz,
+        ts_s: data.ts_s,
+    };
+    let dz = |e: lpv::LpvError| BenchError::Config(format!("design: {e}"));
+    log("no-rate baseline (ref. [17]) …");
+    let norate = algorithm1(
+        &data,
+        &notch,
+        &cfg.alg1(Channel::NoRate),
+        Some(&plant.ss),
+        None,
+        &mut log,
+    )
+    .map_err(dz)?;
+    log(&format!(
+        "no-rate: η = {:.3} Hz ({})",
+        norate.eta_hz, norate.stop_reason
+    ));
+    let ch = Channel::RateBounded {
+        zeta_hz: cfg.zeta_hz,
+    };
+    log("Algorithm 1 (rate-bounded) …");
+    let alg1 = algorithm1(
+        &data,
+        &notch,
+        &cfg.alg1(ch),
+        Some(&plant.ss),
+        None,
+        &mut log,
+    )
+    .map_err(dz)?;
+    log(&format!(
+        "Algorithm 1: η = {:.3} Hz ({})",
+        alg1.eta_hz, alg1.stop_reason
+    ));
+    if alg1.eta_hz < cfg.eta0_hz {
+        return Err(BenchError::Config(format!(
+            "design: Algorithm 1's η = {} Hz < eta0_hz",
+            alg1.eta_hz
+        )));
+    }
+    let mut certs = Vec::new();
+    certs.push(run_cert(
+        "norate",
+        cfg,
+        &notch,
+        &plant,
+        &data,
+        &norate.k,
+        &Multiplier::alg1(3, norate.eta_hz, Channel::NoRate),
+        Channel::NoRate,
+        &norate.grid_hz,
+    )?);
+    certs.push(run_cert(
+        "alg1",
+        cfg,
+        &notch,
+        &plant,
+        &data,
+        &alg1.k,
+        &Multiplier::alg1(3, alg1.eta_hz, ch),
+        ch,
+        &alg1.grid_hz,
+    )?);
+    log("Algorithm 2 (full multiplier, K fixed) …");
+    let pts = data.points(&alg1.grid_hz);
+    let omegas: Vec<f64> = pts.iter().map(|p| p.omega).collect();
+    let p2s: Vec<lpv::CMat> = pts.iter().map(|p| p.p2.clone()).collect();
+    let a2cfg = Alg2Config {
+        channel: ch,
+        rel_tol: cfg.alg2_rel_tol,
+        eta_max_hz: cfg.alg2_eta_max_hz,
+        min_margin: 1e-7,
+        solve: cfg.solve(),
+    };
+    let alg2 = match algorithm2(
+        &notch,
+        &omegas,
+        &p2s,
+        &alg1.k_scaled,
+        alg1.eta_hz,
+        &a2cfg,
+        &mut log,
+    ) {
+        Ok(r) => {
+            log(&format!("Algorithm 2: η = {:.3} Hz", r.eta_hz));
+            certs.push(run_cert(
+                "alg2",
+                cfg,
+                &notch,
+                &plant,
+                &data,
+                &alg1.k,
+                &r.multiplier,
+                ch,
+                &alg1.grid_hz,
+            )?);
+            Some((r.eta_hz, r.multiplier, r.steps))
+        }
+        Err(e) => {
+            log(&format!("Algorithm 2 failed: {e}"));
+            None
+        }
+    };
+    for c in &certs {
+        log(&format!(
+            "certificate {}: {} freqs, η claimed {:.3} certified {:.3} Hz → [{:.2}, {:.2}] Hz, IQC margin {:.2e}, perf margin {:.3}, frozen worst radius {:.5}: {}",
+            c.name,
+            c.cert.n_freqs,
+            c.cert.eta_claimed_hz,
+            c.cert.eta_certified_hz,
+            c.cert.rho_interval_hz[0],
+            c.cert.rho_interval_hz[1],
+            c.cert.iqc_margin,
+            c.cert.perf_margin,
+            c.cert.frozen.as_ref().map(|f| f.worst_radius).unwrap_or(f64::NAN),
+            if c.cert.ok { "ok" } else { "FAILED" }
+        ));
+    }
+    let final_cert = certs.iter().rev().find(|c| {
+        c.name != "norate"
+            && c.cert.frozen.as_ref().is_some_and(|f| f.stable)
+            && c.cert.iqc_margin > 0.0
+    });
+    let wall_s = t0.elapsed().as_secs_f64();
+    let peak = peak_rss_mb();
+    let interval = |name: &str| {
+        certs
+            .iter()
+            .find(|c| c.name == name)
+            .map(|c| c.cert.rho_interval_hz)
+    };
+    let cert_ok = final_cert.is_some_and(|c| c.cert.ok)
+        && certs
+            .iter()
+            .filter(|c| c.name != "norate")
+            .all(|c| c.cert.frozen.as_ref().is_some_and(|f| f.stable));
+    let fc = final_cert.map(|c| &c.cert);
+    let summary = json!({
+        "schema": "hilbench.mivida_design.v1",
+        "frf": frf_path.display().to_string(),
+        "order": cfg.order,
+        "metrics": {
+            "eta_norate": norate.eta_hz,
+            "eta_alg1": alg1.eta_hz,
+            "eta_alg2": alg2.as_ref().map(|a| a.0),
+            "rho_interval_norate_hz": interval("norate"),
+            "rho_interval_alg1_hz": interval("alg1"),
+            "rho_interval_alg2_hz": interval("alg2"),
+            "certificate_ok": cert_ok,
+            "certificate_final": final_cert.map(|c| c.name),
+            "certificate_iqc_margin": fc.map(|c| c.iqc_margin),
+            "certificate_perf_margin": fc.map(|c| c.perf_margin),
+            "certificate_frozen_worst_radius": fc.and_then(|c| c.frozen.as_ref().map(|f| f.worst_radius)),
+            "certificate_n_freqs": fc.map(|c| c.n_freqs),
+            "wall_s": wall_s,
+            "peak_rss_mb": peak,
+        },
+        "certificates": certs.iter().map(|c| json!({
+            "name": c.name,
+            "n_freqs": c.cert.n_freqs,
+            "eta_claimed_hz": c.cert.eta_claimed_hz,
+            "eta_certified_hz": c.cert.eta_certified_hz,
+            "rho_interval_hz": c.cert.rho_interval_hz,
+            "iqc_margin": c.cert.iqc_margin,
+            "iqc_margin_claimed": c.cert.iqc_margin_claimed,
+            "iqc_worst_f_hz": c.cert.iqc_worst_f_hz,
+            "perf_margin": c.cert.perf_margin,
+            "perf_worst_f_hz": c.cert.perf_worst_f_hz,
+            "frozen_worst_radius": c.cert.frozen.as_ref().map(|f| f.worst_radius),
+            "ok": c.cert.ok,
+        })).collect::<Vec<_>>(),
+        "iterations": {
+            "norate": iters_json(&norate),
+            "alg1": iters_json(&alg1),
+            "alg2_steps": alg2.as_ref().map(|a| a.2.iter().map(|s| json!([s.0, s.1, s.2])).collect::<Vec<_>>()),
+        },
+        "p2_scale": data.p2_scale,
+        "p1_scale": data.p1_scale,
+        "paper": {"rho_interval_norate_hz": [44.0, 76.0], "rho_interval_alg1_hz": [54.0, 66.0], "rho_interval_alg2_hz": [16.0, 104.0]},
+    });
+    let controller = controller_json(
+        cfg,
+        &alg1,
+        fc.map(|c| c.rho_interval_hz)
+            .unwrap_or([cfg.rho_bar_hz, cfg.rho_bar_hz]),
+        &summary,
+        frf_path,
+        &data,
+    );
+    write(
+        out,
+        "controller.json",
+        &serde_json::to_string_pretty(&controller).unwrap_or_default(),
+    )?;
+    write(
+        out,
+        "summary.json",
+        &serde_json::to_string_pretty(&summary).unwrap_or_default(),
+    )?;
+    let design = MividaDesign {
+        norate,
+        alg1,
+        alg2,
+        certs,
+        wall_s,
+        peak_rss_mb: peak,
+        summary,
+    };
+    let html = super::mivida_report::html(cfg, &notch, &plant, &data, &design)?;
+    write(out, "design-report.html", &html)?;
+    Ok(design)
+}
+
+fn iters_json(r: &Alg1Result) -> Value {
+    json!(r
+        .iterations
+        .iter()
+        .map(|i| json!({"eta_hz": i.eta_hz, "status": i.status, "grid": i.grid_len, "solve_s": i.solve_s,
+            "refinements": i.refinements, "fine_stab_violation": i.fine_stab_violation,
+            "fine_perf_violation": i.fine_perf_violation, "radius_theta_bar": i.radius_at_theta_bar}))
+        .collect::<Vec<_>>())
+}
+
+fn mats(v: &[DMatrix<f64>]) -> Value {
+    json!(v
+        .iter()
+        .map(|m| (0..m.nrows())
+            .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect::<Vec<_>>())
+            .collect::<Vec<_>>())
+        .collect::<Vec<_>>())
+}
+
+fn controller_json(
+    cfg: &MividaDesignConfig,
+    a1: &Alg1Result,
+    interval: [f64; 2],
+    summary: &Value,
+    frf: &Path,
+    data: &DesignData,
+) -> Value {
+    json!({
+        "schema": "hilbench.mivida_lpv.v1",
+        "ts_s": data.ts_s,
+        "inputs": ACCELS,
+        "outputs": CMDS,
+        "order": cfg.order,
+        "x": mats(&a1.k.x),
+        "y": mats(&a1.k.y),
+        "beta": cfg.beta,
+        "rho_bar_hz": cfg.rho_bar_hz,
+        "n_position": "output",
+        "rho_interval_hz": interval,
+        "rate_bound_hz": cfg.zeta_hz,
+        "force_limit_n": cfg.force_limit_n,
+        "design": {
+            "algorithm": "Algorithm 1 (rate-bounded, multiplier (16)); interval from the best certified multiplier",
+            "frf": frf.display().to_string(),
+            "metrics": summary["metrics"].clone(),
+            "grid_len": a1.grid_hz.len(),
+            "k_pole_max_modulus": a1.k.pole_moduli().into_iter().fold(0.0f64, f64::max),
+            "note": "K may be unstable on its own: never run it open loop",
+        },
+    })
+}
+
+fn write(out: &Path, name: &str, text: &str) -> Result<(), BenchError> {
+    std::fs::write(out.join(name), text)
+        .map_err(|e| BenchError::Io(format!("{}: {e}", out.join(name).display())))
+}
+
+/// |S(e^{jω}, θ)| largest singular value, S = (I + P2 N(θ) K)⁻¹, physical units.
+pub fn sens_sigma(notch: &Notch, omega: f64, p2: &lpv::CMat, k: &Controller, theta: f64) -> f64 {
+    let nb = notch.n_at(omega, theta);
+    match k.k_at(omega) {
+        Some(kk) => match (DMatrix::identity(3, 3) + p2 * kk * nb).try_inverse() {
+            Some(s) => s.singular_values().iter().fold(0.0f64, |a, &b| a.max(b)),
+            None => f64::INFINITY,
+        },
+        None => f64::NAN,
+    }
+}
+
+/// The complex unit, for the report.
+pub fn unit() -> Complex<f64> {
+    Complex::new(1.0, 0.0)
+}

@@ -1,0 +1,290 @@
+//! Algorithm 1: minimise t = η⁻² (the printed "max η" with U = diag(η⁻², ζ⁻²)
+//! is linear in t) subject to the stability and performance LMIs around
+//! K_c ([`super::lmis`]) and the steady-state gain constraint (19), read as
+//! the Hermitian part of X(1) − g_min Y(1) ⪰ 0 at DC; K_c = 0 first (the
+//! plant is stable), then K_c = the last iterate until η stops growing.
+//! Each solve is followed by a check of the exact (not linearised) LMIs on
+//! a grid `fine_factor` times finer; the worst violators (local maxima) are
+//! added to the grid and the SDP re-solved. After each iterate, the frozen
+//! closed loop at θ̄ must be stable on the given plant (T_pq ∈ RH∞).
+
+use super::closed_loop::DiscreteStateSpace;
+use super::grid::{design_grid, refine, GridConfig};
+use super::lmis::{
+    performance_lmi, performance_violation, stability_lmi, stability_violation, Channel,
+};
+use super::poly::Layout;
+use super::sdp::{Sdp, SolveOptions};
+use super::{Controller, DesignData, FreqPoint, LpvError, Notch};
+use nalgebra::DMatrix;
+
+/// Re-export: which stability channel.
+pub type RateModel = Channel;
+
+/// Algorithm 1's parameters.
+#[derive(Debug, Clone)]
+pub struct Alg1Config {
+    /// Order n of X and Y.
+    pub order: usize,
+    /// Rate-bounded (ζ) or the no-rate baseline.
+    pub channel: Channel,
+    /// Performance weight W (linear; the paper's −10 dB is 0.316). 0: no performance LMI.
+    pub w: f64,
+    /// g_min of (19), in the scaled units of [`super::data`].
+    pub g_min: f64,
+    /// Outer iterations at most.
+    pub max_iter: usize,
+    /// Stop when η grows by less than this fraction.
+    pub eps_rel: f64,
+    /// Grid placement.
+    pub grid: GridConfig,
+    /// Fine-check grid factor (10).
+    pub fine_factor: usize,
+    /// Violator rounds per iteration at most.
+    pub max_refinements: usize,
+    /// Violators added per round.
+    pub add_per_refinement: usize,
+    /// Accepted relative violation of the exact LMIs on the fine grid.
+    pub violation_tol: f64,
+    /// Solver options.
+    pub solve: SolveOptions,
+}
+
+/// One accepted iterate.
+#[derive(Debug, Clone)]
+pub struct Alg1Iteration {
+    /// η of this iterate, Hz (linearised).
+    pub eta_hz: f64,
+    /// clarabel's status (Solved / AlmostSolved).
+    pub status: String,
+    /// Design-grid size of the last solve.
+    pub grid_len: usize,
+    /// Solver wall time summed over the violator rounds, s.
+    pub solve_s: f64,
+    /// Violator rounds used.
+    pub refinements: usize,
+    /// Worst relative violation of the exact stability LMI on the fine grid.
+    pub fine_stab_violation: f64,
+    /// Worst performance violation (σ̄² − 1) on the fine grid.
+    pub fine_perf_violation: f64,
+    /// Spectral radius of the frozen loop at θ̄ (< 1: stabilising).
+    pub radius_at_theta_bar: f64,
+}
+
+/// Algorithm 1's outcome.
+#[derive(Debug, Clone)]
+pub struct Alg1Result {
+    /// The controller in scaled units (X_s = σ_p X).
+    pub k_scaled: Controller,
+    /// The controller in physical units (N per m/s²).
+    pub k: Controller,
+    /// η of the final iterate, Hz.
+    pub eta_hz: f64,
+    /// Accepted iterates.
+    pub iterations: Vec<Alg1Iteration>,
+    /// The final design grid, Hz.
+    pub grid_hz: Vec<f64>,
+    /// Why it stopped.
+    pub stop_reason: String,
+    /// Rows and nonzeros of the last SDP.
+    pub sdp_size: (usize, usize),
+}
+
+/// Build one SDP of Algorithm 1 on `pts` around `kc` (scaled units).
+pub fn build_sdp(
+    l: &Layout,
+    notch: &Notch,
+    pts: &[FreqPoint],
+    kc: &Controller,
+    cfg: &Alg1Config,
+) -> Sdp {
+    let mut sdp = Sdp::new(l.len());
+    for fp in pts {
+        let s = stability_lmi(l, notch, fp, kc, cfg.channel);
+        sdp.add_herm_lmi(&s.f0, &s.fj);
+        if cfg.w > 0.0 {
+            if let Some(p) = performance_lmi(l, notch, fp, kc, cfg.w) {
+                sdp.add_herm_lmi(&p.f0, &p.fj);
+            }
+        }
+    }
+    // (19): sym(X(1)) − g_min sym(Y(1)) ⪰ 0, Y₀ = I.
+    let m = l.m;
+    let f0 = DMatrix::<f64>::identity(m, m) * (-cfg.g_min);
+    let mut fj = Vec::new();
+    for i in 0..=l.n {
+        for a in 0..m {
+            for b in 0..m {
+                let mut e = DMatrix::<f64>::zeros(m, m);
+                e[(a, b)] += 0.5;
+                e[(b, a)] += 0.5;
+                fj.push((l.x(i, a, b), e.clone()));
+                if i >= 1 {
+                    fj.push((l.y(i, a, b), e * (-cfg.g_min)));
+                }
+            }
+        }
+    }
+    sdp.add_real_lmi(&f0, &fj);
+    sdp
+}
+
+/// Worst exact violations on `pts` for K (scaled) at t: per point
+/// (relative stability violation, performance violation).
+pub fn violations(
+    notch: &Notch,
+    pts: &[FreqPoint],
+    k: &Controller,
+    cfg: &Alg1Config,
+    t: f64,
+) -> Vec<(f64, f64)> {
+    pts.iter()
+        .map(|fp| {
+            let s = stability_violation(notch, fp, k, cfg.channel, t) / t;
+            let p = if cfg.w > 0.0 {
+                performance_violation(notch, fp, k, cfg.w)
+            } else {
+                f64::NEG_INFINITY
+            };
+            (s, p)
+        })
+        .collect()
+}
+
+/// Local maxima of the violation above `tol`, worst first.
+fn violators(fine: &[f64], v: &[(f64, f64)], tol: f64, count: usize) -> Vec<f64> {
+    let score: Vec<f64> = v.iter().map(|(s, p)| s.max(*p)).collect();
+    let mut c: Vec<(f64, f64)> = (0..score.len())
+        .filter(|&i| score[i] > tol)
+        .filter(|&i| {
+            (i == 0 || score[i] >= score[i - 1])
+                && (i + 1 == score.len() || score[i] >= score[i + 1])
+        })
+        .map(|i| (score[i], fine[i]))
+        .collect();
+    c.sort_by(|a, b| b.0.total_cmp(&a.0));
+    c.into_iter().take(count).map(|x| x.1).collect()
+}
+
+/// Run Algorithm 1 from `k0` (None: K_c = 0). `plant`: the state-space P2
+/// for the frozen-θ̄ stability check of every iterate (physical units).
+pub fn algorithm1(
+    data: &DesignData,
+    notch: &Notch,
+    cfg: &Alg1Config,
+    plant: Option<&DiscreteStateSpace>,
+    k0: Option<&Controller>,
+    mut progress: impl FnMut(&str),
+) -> Result<Alg1Result, LpvError> {
+    let m = data.m();
+    let l = Layout { m, n: cfg.order };
+    let (lo, hi) = data.range_hz();
+    let modes = data.peaks_hz(cfg.grid.max_modes);
+    let mut grid = design_grid(&cfg.grid, lo, hi, notch.rho_bar_hz, &modes);
+    if grid.len() < 2 * cfg.order + 1 {
+        return Err(LpvError::Input(format!(
+            "design grid of {} points is smaller than 2n + 1 = {}",
+            grid.len(),
+            2 * cfg.order + 1
+        )));
+    }
+    let mut kc = match k0 {
+        Some(k) => k.clone(),
+        None => Controller::zero(m, cfg.order),
+    };
+    let mut iterations: Vec<Alg1Iteration> = Vec::new();
+    let mut stop_reason = format!("{} iterations", cfg.max_iter);
+    let mut sdp_size = (0, 0);
+    let mut eta_prev = 0.0;
+    let tb = notch.theta_bar();
+    for it in 1..=cfg.max_iter {
+        let mut g = grid.clone();
+        let mut solve_s = 0.0;
+        let mut last = None;
+        for r in 0..=cfg.max_refinements {
+            let pts = data.points(&g);
+            let sdp = build_sdp(&l, notch, &pts, &kc, cfg);
+            sdp_size = (sdp.rows(), sdp.nnz());
+            let mut q = vec![0.0; l.len()];
+            q[Layout::T] = 1.0;
+            let sol = match sdp.solve(&q, cfg.solve) {
+                Ok(s) => s,
+                Err(e) => {
+                    last = None;
+                    progress(&format!("iteration {it}: {e}"));
+                    break;
+                }
+            };
+            solve_s += sol.solve_s;
+            let t = sol.x[Layout::T].max(1e-300);
+            let k = l.controller(&sol.x);
+            let fine = refine(&g, cfg.fine_factor, lo, hi);
+            let v = violations(notch, &data.points(&fine), &k, cfg, t);
+            let ws = v.iter().fold(f64::NEG_INFINITY, |a, x| a.max(x.0));
+            let wp = v.iter().fold(f64::NEG_INFINITY, |a, x| a.max(x.1));
+            progress(&format!(
+                "iteration {it} round {r}: η = {:.4} Hz ({}, {} it, {:.1} s, {} freqs), fine-grid violation stab {ws:.2e} perf {wp:.2e}",
+                t.powf(-0.5),
+                sol.status,
+                sol.iterations,
+                sol.solve_s,
+                g.len()
+            ));
+            let add = violators(&fine, &v, cfg.violation_tol, cfg.add_per_refinement);
+            last = Some((k, t, sol.status, ws, wp, r));
+            if add.is_empty() || r == cfg.max_refinements {
+                break;
+            }
+            g.extend(add);
+            g = super::grid::tidy(g, lo, hi);
+        }
+        let Some((k, t, status, ws, wp, r)) = last else {
+            stop_reason = format!("iteration {it}: the SDP failed (infeasible or numerical error)");
+            if iterations.is_empty() {
+                return Err(LpvError::Solver(stop_reason));
+            }
+            break;
+        };
+        let radius = match plant {
+            Some(p) => p.radius(&k.scaled_x(1.0 / data.p2_scale), notch, tb)?,
+            None => f64::NAN,
+        };
+        if radius >= 1.0 {
+            stop_reason =
+                format!("iteration {it}: the iterate does not stabilise (radius {radius:.4} at θ̄)");
+            progress(&stop_reason);
+            if iterations.is_empty() {
+                return Err(LpvError::Design(stop_reason));
+            }
+            break;
+        }
+        let eta = t.powf(-0.5);
+        iterations.push(Alg1Iteration {
+            eta_hz: eta,
+            status,
+            grid_len: g.len(),
+            solve_s,
+            refinements: r,
+            fine_stab_violation: ws,
+            fine_perf_violation: wp,
+            radius_at_theta_bar: radius,
+        });
+        grid = g;
+        kc = k;
+        if eta - eta_prev < cfg.eps_rel * eta {
+            stop_reason = format!("η grew by less than {} at iteration {it}", cfg.eps_rel);
+            break;
+        }
+        eta_prev = eta;
+    }
+    let eta_hz = iterations.last().map(|i| i.eta_hz).unwrap_or(0.0);
+    Ok(Alg1Result {
+        k: kc.scaled_x(1.0 / data.p2_scale),
+        k_scaled: kc,
+        eta_hz,
+        iterations,
+        grid_hz: grid,
+        stop_reason,
+        sdp_size,
+    })
+}

@@ -1,0 +1,251 @@
+//! Frequency-wise LMIs → one clarabel SDP.
+//!
+//! clarabel's standard form is `min qᵀx s.t. Ax + s = b, s ∈ K`. An LMI
+//! F(x) = F₀ + Σⱼ xⱼ Fⱼ ⪰ 0 enters as `b = svec(F₀)`, column j of A =
+//! −svec(Fⱼ), with svec the upper triangle column by column,
+//! ((0,0),(0,1),(1,1),(0,2),…), off-diagonals × √2 (`PSDTriangleConeT`).
+//! A complex Hermitian H = Hr + jHi is PSD iff the real [[Hr, −Hi], [Hi, Hr]] is.
+
+use super::{CMat, LpvError};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use nalgebra::DMatrix;
+
+/// An SDP under construction.
+#[derive(Debug, Default)]
+pub struct Sdp {
+    nvar: usize,
+    ii: Vec<usize>,
+    jj: Vec<usize>,
+    vv: Vec<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+}
+
+/// A solved SDP.
+#[derive(Debug, Clone)]
+pub struct SdpSolution {
+    /// The primal solution.
+    pub x: Vec<f64>,
+    /// `Solved` or `AlmostSolved` (reduced accuracy, accepted).
+    pub status: String,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Solver wall time, s.
+    pub solve_s: f64,
+}
+
+/// Solver options.
+#[derive(Debug, Clone, Copy)]
+pub struct SolveOptions {
+    /// clarabel's chordal decomposition (its default: on).
+    pub chordal: bool,
+    /// Iteration cap.
+    pub max_iter: u32,
+    /// clarabel's threads (0 = its default).
+    pub threads: u32,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            chordal: true,
+            max_iter: 200,
+            threads: 0,
+        }
+    }
+}
+
+/// svec of a real symmetric matrix (upper triangle by columns, off-diagonal × √2).
+pub fn svec_real(m: &DMatrix<f64>) -> Vec<f64> {
+    let n = m.nrows();
+    let mut out = Vec::with_capacity(n * (n + 1) / 2);
+    for c in 0..n {
+        for r in 0..=c {
+            let v = 0.5 * (m[(r, c)] + m[(c, r)]);
+            out.push(if r == c {
+                v
+            } else {
+                v * std::f64::consts::SQRT_2
+            });
+        }
+    }
+    out
+}
+
+/// The real 2n×2n embedding [[Re H, −Im H], [Im H, Re H]] of a Hermitian H.
+pub fn embed(h: &CMat) -> DMatrix<f64> {
+    let n = h.nrows();
+    let mut r = DMatrix::zeros(2 * n, 2 * n);
+    for i in 0..n {
+        for j in 0..n {
+            let v = h[(i, j)];
+            r[(i, j)] = v.re;
+            r[(i + n, j + n)] = v.re;
+            r[(i, j + n)] = -v.im;
+            r[(i + n, j)] = v.im;
+        }
+    }
+    r
+}
+
+/// svec of the real embedding of a Hermitian matrix, directly.
+pub fn svec_herm(h: &CMat) -> Vec<f64> {
+    let n = h.nrows();
+    let nn = 2 * n;
+    let s2 = std::f64::consts::SQRT_2;
+    let mut out = Vec::with_capacity(nn * (nn + 1) / 2);
+    for c in 0..nn {
+        for r in 0..=c {
+            let (i, j) = (r % n, c % n);
+            // Hermitian part, so that a slightly non-Hermitian input is symmetrised.
+            let v = 0.5 * (h[(i, j)] + h[(j, i)].conj());
+            let e = match (r < n, c < n) {
+                (true, true) | (false, false) => v.re,
+                (true, false) => -v.im,
+                (false, true) => v.im,
+            };
+            out.push(if r == c { e } else { e * s2 });
+        }
+    }
+    out
+}
+
+impl Sdp {
+    /// An empty SDP in `nvar` variables.
+    pub fn new(nvar: usize) -> Self {
+        Sdp {
+            nvar,
+            ..Default::default()
+        }
+    }
+
+    /// Number of constraint rows so far.
+    pub fn rows(&self) -> usize {
+        self.b.len()
+    }
+
+    /// Number of nonzeros of A so far.
+    pub fn nnz(&self) -> usize {
+        self.vv.len()
+    }
+
+    fn push_svec(&mut self, f0: Vec<f64>, fj: &[(usize, Vec<f64>)]) {
+        let r0 = self.b.len();
+        for (j, col) in fj {
+            for (r, &v) in col.iter().enumerate() {
+                if v != 0.0 {
+                    self.ii.push(r0 + r);
+                    self.jj.push(*j);
+                    self.vv.push(-v);
+                }
+            }
+        }
+        self.b.extend(f0);
+    }
+
+    /// F₀ + Σ xⱼ Fⱼ ⪰ 0, Hermitian (complex) matrices.
+    pub fn add_herm_lmi(&mut self, f0: &CMat, fj: &[(usize, CMat)]) {
+        let n = f0.nrows();
+        let cols: Vec<(usize, Vec<f64>)> = fj.iter().map(|(j, f)| (*j, svec_herm(f))).collect();
+        self.push_svec(svec_herm(f0), &cols);
+        self.cones.push(SupportedConeT::PSDTriangleConeT(2 * n));
+    }
+
+    /// F₀ + Σ xⱼ Fⱼ ⪰ 0, real symmetric matrices.
+    pub fn add_real_lmi(&mut self, f0: &DMatrix<f64>, fj: &[(usize, DMatrix<f64>)]) {
+        let n = f0.nrows();
+        let cols: Vec<(usize, Vec<f64>)> = fj.iter().map(|(j, f)| (*j, svec_real(f))).collect();
+        self.push_svec(svec_real(f0), &cols);
+        self.cones.push(SupportedConeT::PSDTriangleConeT(n));
+    }
+
+    /// b₀ + Σ aⱼ xⱼ = 0.
+    pub fn add_eq(&mut self, b0: f64, a: &[(usize, f64)]) {
+        let cols: Vec<(usize, Vec<f64>)> = a.iter().map(|(j, v)| (*j, vec![*v])).collect();
+        self.push_svec(vec![b0], &cols);
+        self.cones.push(SupportedConeT::ZeroConeT(1));
+    }
+
+    /// b₀ + Σ aⱼ xⱼ ≥ 0.
+    pub fn add_ge(&mut self, b0: f64, a: &[(usize, f64)]) {
+        let cols: Vec<(usize, Vec<f64>)> = a.iter().map(|(j, v)| (*j, vec![*v])).collect();
+        self.push_svec(vec![b0], &cols);
+        self.cones.push(SupportedConeT::NonnegativeConeT(1));
+    }
+
+    /// min qᵀx. Accepts `Solved` and `AlmostSolved`; every other status
+    /// (infeasible, NumericalError, InsufficientProgress, MaxIterations) is an
+    /// error: clarabel often reports an infeasible SDP as NumericalError.
+    pub fn solve(&self, q: &[f64], opt: SolveOptions) -> Result<SdpSolution, LpvError> {
+        let n = self.nvar;
+        let m = self.b.len();
+        let a =
+            CscMatrix::new_from_triplets(m, n, self.ii.clone(), self.jj.clone(), self.vv.clone());
+        let p = CscMatrix::<f64>::zeros((n, n));
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_iter(opt.max_iter)
+            .chordal_decomposition_enable(opt.chordal)
+            .max_threads(opt.threads)
+            .build()
+            .map_err(|e| LpvError::Solver(format!("settings: {e}")))?;
+        let mut s = DefaultSolver::new(&p, q, &a, &self.b, &self.cones, settings)
+            .map_err(|e| LpvError::Solver(format!("setup: {e}")))?;
+        s.solve();
+        let st = s.solution.status;
+        match st {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(SdpSolution {
+                x: s.solution.x.clone(),
+                status: format!("{st:?}"),
+                iterations: s.solution.iterations,
+                solve_s: s.solution.solve_time,
+            }),
+            other => Err(LpvError::Solver(format!(
+                "clarabel status {other:?} after {} iterations ({} rows, {} variables): infeasible or failed",
+                s.solution.iterations, m, n
+            ))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lpv::C64;
+
+    #[test]
+    fn svec_herm_equals_svec_of_embedding() {
+        let mut h = CMat::zeros(3, 3);
+        let vals = [
+            (0, 0, 2.0, 0.0),
+            (0, 1, 0.3, -0.7),
+            (1, 1, 1.5, 0.0),
+            (0, 2, -0.2, 0.4),
+            (1, 2, 0.9, 0.1),
+            (2, 2, 3.0, 0.0),
+        ];
+        for (i, j, re, im) in vals {
+            h[(i, j)] = C64::new(re, im);
+            h[(j, i)] = C64::new(re, -im);
+        }
+        assert_eq!(svec_herm(&h), svec_real(&embed(&h)));
+    }
+
+    #[test]
+    fn tiny_lmi_max_eigenvalue() {
+        // min t s.t. tI − A ⪰ 0 → t = λmax(A) of a Hermitian A.
+        let mut a = CMat::zeros(2, 2);
+        a[(0, 0)] = C64::new(1.0, 0.0);
+        a[(1, 1)] = C64::new(2.0, 0.0);
+        a[(0, 1)] = C64::new(0.0, 1.0);
+        a[(1, 0)] = C64::new(0.0, -1.0);
+        let mut sdp = Sdp::new(1);
+        sdp.add_herm_lmi(&(-a.clone()), &[(0, CMat::identity(2, 2))]);
+        let sol = sdp.solve(&[1.0], SolveOptions::default()).unwrap();
+        let want = 1.5 + (0.25f64 + 1.0).sqrt();
+        assert!((sol.x[0] - want).abs() < 1e-6, "{} vs {want}", sol.x[0]);
+    }
+}
