@@ -298,9 +298,14 @@ impl ExactPlant {
             crate::scenario::load(scenario).map_err(|e| BenchError::Scenario(e.to_string()))?;
         let params: MividaParams =
             crate::graph::parse_table(&sc, "emulator", &sc.scenario.emulator)?;
-        let cycle_s = 1.0 / sc.scenario.cycle_hz;
+        Self::from_params(params, 1.0 / sc.scenario.cycle_hz)
+            .map_err(|e| BenchError::Scenario(format!("{}: {e}", sc.origin)))
+    }
+
+    /// From the emulator's parameters and the bus cycle (s).
+    pub fn from_params(params: MividaParams, cycle_s: f64) -> Result<Self, BenchError> {
         let m = PlatformModel::new(&params)
-            .map_err(|e| BenchError::Scenario(format!("{}: [emulator]: {e}", sc.origin)))?;
+            .map_err(|e| BenchError::Scenario(format!("[emulator]: {e}")))?;
         let lm = m
             .linearised(SensorModel::Measured)
             .with_allocation(m.allocation_a_per_n());

@@ -231,23 +231,25 @@ pub fn algorithm1(
                 g.len()
             ));
             let add = violators(&fine, &v, cfg.violation_tol, cfg.add_per_refinement);
-            last = Some((k, t, sol.status, ws, wp, r));
+            let radius = match plant {
+                Some(p) => p.radius(&k.scaled_x(1.0 / data.p2_scale), notch, tb)?,
+                None => f64::NAN,
+            };
+            last = Some((k, t, sol.status, ws, wp, r, radius));
+            // Re-solve with the violators while the fine check fails or the
+            // iterate does not stabilise (a grid that is too coarse).
             if add.is_empty() || r == cfg.max_refinements {
                 break;
             }
             g.extend(add);
             g = super::grid::tidy(g, lo, hi);
         }
-        let Some((k, t, status, ws, wp, r)) = last else {
+        let Some((k, t, status, ws, wp, r, radius)) = last else {
             stop_reason = format!("iteration {it}: the SDP failed (infeasible or numerical error)");
             if iterations.is_empty() {
                 return Err(LpvError::Solver(stop_reason));
             }
             break;
-        };
-        let radius = match plant {
-            Some(p) => p.radius(&k.scaled_x(1.0 / data.p2_scale), notch, tb)?,
-            None => f64::NAN,
         };
         if radius >= 1.0 {
             stop_reason =

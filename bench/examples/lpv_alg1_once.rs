@@ -1,0 +1,86 @@
+//! One Algorithm-1 iteration (K_c = 0, rate-bounded) of the MIVIDA LPV
+//! design on an FRF file, for scripts/bench-lpv-design.py: writes the exact
+//! scaled data it solved on (JSON) and prints η and the times.
+//! `cargo run --release -p bench --example lpv_alg1_once -- FRF.json ORDER N_BASE OUT.json`
+
+use bench::design::mivida::load_data;
+use controllers::lpv::alg1::build_sdp;
+use controllers::lpv::grid::{design_grid, GridConfig};
+use controllers::lpv::poly::Layout;
+use controllers::lpv::sdp::SolveOptions;
+use controllers::lpv::{Alg1Config, Channel, Controller, Notch};
+use serde_json::json;
+use std::time::Instant;
+
+fn main() -> anyhow::Result<()> {
+    let a: Vec<String> = std::env::args().collect();
+    anyhow::ensure!(
+        a.len() == 5,
+        "usage: lpv_alg1_once FRF.json ORDER N_BASE OUT.json"
+    );
+    let order: usize = a[2].parse()?;
+    let n_base: usize = a[3].parse()?;
+    let (data, _) = load_data(std::path::Path::new(&a[1]), true)?;
+    let notch = Notch {
+        beta: 0.997,
+        rho_bar_hz: 60.0,
+        ts_s: data.ts_s,
+    };
+    let grid = GridConfig {
+        n_base,
+        notch_span_hz: 2.0,
+        notch_step_hz: 0.25,
+        max_modes: 2,
+        mode_span_hz: 1.0,
+        mode_step_hz: 0.5,
+    };
+    let (lo, hi) = data.range_hz();
+    let f = design_grid(&grid, lo, hi, 60.0, &data.peaks_hz(2));
+    let cfg = Alg1Config {
+        order,
+        channel: Channel::RateBounded { zeta_hz: 1.0 },
+        w: 10f64.powf(-0.5),
+        g_min: 0.01,
+        max_iter: 1,
+        eps_rel: 0.01,
+        grid,
+        fine_factor: 10,
+        max_refinements: 0,
+        add_per_refinement: 0,
+        violation_tol: 1e-3,
+        solve: SolveOptions {
+            chordal: false,
+            ..SolveOptions::default()
+        },
+    };
+    let pts = data.points(&f);
+    let l = Layout { m: 3, n: order };
+    let t0 = Instant::now();
+    let sdp = build_sdp(&l, &notch, &pts, &Controller::zero(3, order), &cfg);
+    let build_s = t0.elapsed().as_secs_f64();
+    let mut q = vec![0.0; l.len()];
+    q[Layout::T] = 1.0;
+    let sol = sdp.solve(&q, cfg.solve)?;
+    let total_s = t0.elapsed().as_secs_f64();
+    let eta = sol.x[Layout::T].powf(-0.5);
+    let cm = |m: &controllers::lpv::CMat| -> Vec<Vec<[f64; 2]>> {
+        (0..m.nrows())
+            .map(|i| {
+                (0..m.ncols())
+                    .map(|j| [m[(i, j)].re, m[(i, j)].im])
+                    .collect()
+            })
+            .collect()
+    };
+    let out = json!({
+        "order": order, "beta": notch.beta, "rho_bar_hz": 60.0, "ts_s": data.ts_s, "zeta_hz": 1.0,
+        "w": cfg.w, "g_min": cfg.g_min, "c_per_hz": notch.c_per_hz(), "theta_bar": notch.theta_bar(),
+        "freqs_hz": f, "p2": pts.iter().map(|p| cm(&p.p2)).collect::<Vec<_>>(),
+        "p1": pts.iter().map(|p| cm(&p.p1)).collect::<Vec<_>>(),
+        "rust": {"eta_hz": eta, "t": sol.x[Layout::T], "status": sol.status, "iterations": sol.iterations,
+                  "build_s": build_s, "solve_s": sol.solve_s, "total_s": total_s, "rows": sdp.rows(), "nnz": sdp.nnz()},
+    });
+    std::fs::write(&a[4], serde_json::to_string(&out)?)?;
+    println!("{}", serde_json::to_string_pretty(&out["rust"])?);
+    Ok(())
+}
