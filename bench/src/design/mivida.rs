@@ -354,6 +354,9 @@ pub struct Certified {
     pub grid_hz: Vec<f64>,
 }
 
+/// Algorithm 2's η (Hz), its multiplier and its bisection steps (η, feasible, margin).
+pub type Alg2Outcome = (f64, Multiplier, Vec<(f64, bool, f64)>);
+
 /// Everything a run produced.
 pub struct MividaDesign {
     /// The no-rate baseline.
@@ -361,7 +364,7 @@ pub struct MividaDesign {
     /// Algorithm 1.
     pub alg1: Alg1Result,
     /// Algorithm 2's η, Hz, and its multiplier.
-    pub alg2: Option<(f64, Multiplier, Vec<(f64, bool, f64)>)>,
+    pub alg2: Option<Alg2Outcome>,
     /// Certificates: no-rate, Algorithm 1, Algorithm 2.
     pub certs: Vec<Certified>,
     /// Wall time, s.

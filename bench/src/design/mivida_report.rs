@@ -29,10 +29,10 @@ fn plot(title: &str, xlabel: &str, ylabel: &str, logx: bool, series: &[Series]) 
         y0 = y0.min(p.1);
         y1 = y1.max(p.1);
     }
-    if !(x0 < x1) {
+    if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
         return String::from("<p>(no data)</p>");
     }
-    if !(y0 < y1) {
+    if y0.partial_cmp(&y1) != Some(std::cmp::Ordering::Less) {
         y0 -= 1.0;
         y1 += 1.0;
     }
