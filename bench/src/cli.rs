@@ -53,6 +53,14 @@ enum Command {
         /// Seed of every random process (default: the scenario's).
         #[arg(long)]
         seed: Option<u64>,
+        /// MIVIDA LPV scenarios (mivida-fixed, mivida-sweep, mivida-fast): the
+        /// designed controller (`bench design mivida` writes DIR/controller.json).
+        #[arg(long)]
+        controller: Option<PathBuf>,
+        /// MIVIDA LPV scenarios: hold the shaker at this frequency, Hz (e.g. 35,
+        /// 40, 50, 60, 70, 80, 85 for Table I).
+        #[arg(long)]
+        rho_hz: Option<f64>,
     },
     /// Run the scenario once per fault of the campaign matrix plus a fault-free
     /// baseline: writes DIR/faults.json and DIR/junit.xml (one case per fault).
@@ -252,6 +260,8 @@ fn real_main() -> Result<i32> {
             quiet,
             faults,
             seed,
+            controller,
+            rho_hz,
         } => {
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(1)
@@ -272,7 +282,21 @@ fn real_main() -> Result<i32> {
                 seed,
                 stop_on_alarm: None,
             };
-            let summary = rt.block_on(crate::run::run_faulted(opts, fo))?;
+            let lpv = crate::scenario::load(&opts.scenario)
+                .map(|sc| sc.scenario.controller.kind == "mivida_lpv")
+                .unwrap_or(false);
+            let summary = if lpv || controller.is_some() || rho_hz.is_some() {
+                rt.block_on(crate::lpv_experiment::run(
+                    crate::lpv_experiment::LpvRunOptions {
+                        run: opts,
+                        faults: fo,
+                        controller,
+                        rho_hz,
+                    },
+                ))?
+            } else {
+                rt.block_on(crate::run::run_faulted(opts, fo))?
+            };
             println!(
                 "{} on {}: {} cycles, missed {}, jitter p99 {:.0} µs max {:.0} µs, latency p50 {:.0} µs p99 {:.0} µs, frames sent {} received {} recorded {} dropped {}",
                 summary.scenario,

@@ -204,6 +204,10 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             Ok(Box::new(c))
         }
         "autopilot" => autopilot(sc).map(|c| Box::new(c) as Box<dyn Controller>),
+        // The MIVIDA LPV law from `[controller.params] controller_file`
+        // (`bench run … --controller FILE` goes through `crate::lpv_experiment`).
+        "mivida_lpv" => crate::lpv_experiment::build_controller(sc, None)
+            .map(|(c, _, _)| Box::new(c) as Box<dyn Controller>),
         "zero" => {
             if sc.has_device("mivida_pmas") {
                 mivida_pma_config(sc)?;
@@ -218,7 +222,7 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             Ok(Box::new(controllers::zero::ZeroController::new(names)))
         }
         other => Err(BenchError::Scenario(format!(
-            "{}: controller.kind: unknown controller '{other}' (known: fin_position, autopilot, robot_tracking, robot_regulation, zero)",
+            "{}: controller.kind: unknown controller '{other}' (known: fin_position, autopilot, robot_tracking, robot_regulation, mivida_lpv, zero)",
             sc.origin
         ))),
     }

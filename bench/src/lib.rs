@@ -6,6 +6,7 @@
 //! - [`rt`]: real-time setup of the cycle thread (mlockall, SCHED_FIFO).
 //! - [`run`]: one run end to end (buses, threads, progress, outputs).
 //! - [`identify`]: the FRF identification experiment (`bench identify`).
+//! - [`lpv_experiment`], [`lpv_report`]: the MIVIDA LPV experiments (`bench run mivida-fixed --controller …`) and their HTML report.
 //! - [`recorder`]: the MCAP recorder behind a lock-free ring; [`export`]: candump export.
 //! - [`summary`], [`stats`], [`metrics`], [`busload`]: what a run measured.
 pub mod busload;
@@ -16,6 +17,8 @@ pub mod faults;
 pub mod graph;
 pub mod hosted;
 pub mod identify;
+pub mod lpv_experiment;
+pub mod lpv_report;
 pub mod metrics;
 pub mod recorder;
 pub mod rt;

@@ -15,6 +15,10 @@ pub fn evaluate(
 ) -> BTreeMap<String, MetricResult> {
     let mut out = BTreeMap::new();
     for m in &sc.scenario.metrics {
+        // Judged by the experiment over all its runs (`crate::lpv_experiment`).
+        if m.kind == "experiment" {
+            continue;
+        }
         let (value, note) = match report {
             Some(r) => compute(m, r, summary),
             None => (None, "no controller side in this process".to_string()),

@@ -211,6 +211,25 @@ pub async fn run(opts: RunOptions) -> Result<Summary, BenchError> {
         .map(|(summary, _, _)| summary)
 }
 
+/// The controller side's per-cycle samples, its state slot names and what the
+/// controller reported ([`controllers::Controller::metrics`]).
+pub type RunOutcome = (
+    Summary,
+    Vec<crate::runner::CycleSample>,
+    Vec<&'static str>,
+    Vec<(&'static str, f64)>,
+);
+
+/// [`run_with_samples`] with faults injected and overrides, also returning the
+/// controller's own figures (the MIVIDA LPV experiments).
+pub async fn run_with_samples_faulted(
+    opts: RunOptions,
+    controller: Option<Box<dyn controllers::Controller>>,
+    fo: FaultOptions,
+) -> Result<RunOutcome, BenchError> {
+    run_inner(opts, controller, fo).await
+}
+
 /// [`run`], with the scenario's controller replaced by `controller` when one
 /// is given (`bench identify`'s excitation), also returning the controller
 /// side's per-cycle samples and the names of their state slots (both empty
@@ -219,21 +238,23 @@ pub async fn run_with_samples(
     opts: RunOptions,
     controller: Option<Box<dyn controllers::Controller>>,
 ) -> Result<(Summary, Vec<crate::runner::CycleSample>, Vec<&'static str>), BenchError> {
-    run_inner(opts, controller, FaultOptions::default()).await
+    run_inner(opts, controller, FaultOptions::default())
+        .await
+        .map(|(summary, samples, names, _)| (summary, samples, names))
 }
 
 /// [`run`] with faults injected and overrides ([`FaultOptions`]).
 pub async fn run_faulted(opts: RunOptions, fo: FaultOptions) -> Result<Summary, BenchError> {
     run_inner(opts, None, fo)
         .await
-        .map(|(summary, _, _)| summary)
+        .map(|(summary, _, _, _)| summary)
 }
 
 async fn run_inner(
     opts: RunOptions,
     controller: Option<Box<dyn controllers::Controller>>,
     fo: FaultOptions,
-) -> Result<(Summary, Vec<crate::runner::CycleSample>, Vec<&'static str>), BenchError> {
+) -> Result<RunOutcome, BenchError> {
     let mut sc = scenario::load(&opts.scenario).map_err(|e| BenchError::Scenario(e.to_string()))?;
     if let Some(seed) = fo.seed {
         sc.scenario.seed = seed;
@@ -828,11 +849,11 @@ async fn run_inner(
     let xml = junit_xml(&summary).map_err(|e| BenchError::Io(e.to_string()))?;
     std::fs::write(&junit_path, xml)
         .map_err(|e| BenchError::Io(format!("{}: {e}", junit_path.display())))?;
-    let (samples, state_names) = match report {
-        Some(r) => (r.samples, r.state_names),
-        None => (Vec::new(), Vec::new()),
+    let (samples, state_names, figures) = match report {
+        Some(r) => (r.samples, r.state_names, r.controller_metrics),
+        None => (Vec::new(), Vec::new(), Vec::new()),
     };
-    Ok((summary, samples, state_names))
+    Ok((summary, samples, state_names, figures))
 }
 
 /// Fail at start, clearly, when the output folder cannot take the run's files

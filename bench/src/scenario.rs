@@ -20,6 +20,18 @@ pub const EMBEDDED: &[(&str, &str)] = &[
     ),
     ("mivida", include_str!("../../scenarios/mivida.toml")),
     (
+        "mivida-fixed",
+        include_str!("../../scenarios/mivida-fixed.toml"),
+    ),
+    (
+        "mivida-sweep",
+        include_str!("../../scenarios/mivida-sweep.toml"),
+    ),
+    (
+        "mivida-fast",
+        include_str!("../../scenarios/mivida-fast.toml"),
+    ),
+    (
         "robot-state-feedback",
         include_str!("../../scenarios/robot-state-feedback.toml"),
     ),
@@ -157,8 +169,9 @@ pub struct MetricDecl {
     /// `rise_time`, `overshoot`, `settling_time`, `tracking_rms`, `missed_cycles_pct`,
     /// `jitter_p99_us`, `latency_p99_us`, and the fault-detection counts `alarms`,
     /// `watchdog_trips`, `e2e_errors` (CRC and length failures seen by the controller),
-    /// `frames_lost`, and `controller` (a figure the controller computed on
-    /// line, named by `signal`).
+    /// `frames_lost`, `controller` (a figure the controller computed on
+    /// line, named by `signal`), and `experiment` (a figure of the experiment
+    /// over its runs, named by `signal`: `crate::lpv_experiment::figure`).
     pub kind: String,
     /// State signal the metric is computed on (step and tracking metrics).
     #[serde(default)]
@@ -214,6 +227,10 @@ pub struct Scenario {
     /// `kind`, its parameters, `start_s`, `duration_s`; see docs/faults-campaign.md).
     #[serde(default)]
     pub faults: Vec<drivers::fault::FaultSpec>,
+    /// How an experiment judges its runs beyond the per-run metrics (the MIVIDA
+    /// LPV experiments: `crate::lpv_experiment::ExperimentConfig`).
+    #[serde(default)]
+    pub experiment: toml::Table,
 }
 
 /// A loaded scenario with where it came from.
@@ -360,6 +377,7 @@ pub fn parse(text: &str, file: &str) -> Result<LoadedScenario, ScenarioError> {
             "e2e_errors",
             "frames_lost",
             "controller",
+            "experiment",
         ];
         if !KINDS.contains(&m.kind.as_str()) {
             return Err(invalid(

@@ -9,6 +9,7 @@
 //! - [`excitation`]: open-loop periodic excitation (multisine tables) for identification.
 //! - [`reference`]: reference profiles from the scenario (steps, chirps, holds).
 //! - [`robot`]: near-optimal tracking and regulation of a car-like robot (chained form).
+//! - [`lpv`]: the MIVIDA LPV disturbance-rejection law at run time (SDFT estimator, K(z)N(z, θ(k))).
 //! - [`zero`]: the open-loop controller (zero on every command slot).
 //! - [`metrics`]: step and tracking metrics of recorded signals.
 //! - [`robust`]: offline robust design (Riccati, H∞ norm, Glover–McFarlane).
@@ -18,6 +19,7 @@ extern crate openblas_src;
 pub mod autopilot;
 pub mod excitation;
 pub mod fin_position;
+pub mod lpv;
 pub mod metrics;
 pub mod params;
 pub mod reference;

@@ -208,12 +208,17 @@ const ACCEL_STATE: &[&str] = &[
     "accel_y_mps2",
     "accel_z_mps2",
     "accel_saturated",
+    "accel_sample_seq",
 ];
 const ACCEL_RX: &[u32] = &[MividaAccel::ID];
 
 /// Drives the payload accelerometer: decodes MIVIDA_ACCEL (E2E checked) into
 /// `accel_x_mps2`, `accel_y_mps2`, `accel_z_mps2` (m/s², payload axes) and
-/// `accel_saturated` (0.0/1.0). It takes no commands.
+/// `accel_saturated` (0.0/1.0) and `accel_sample_seq`, the number of samples
+/// accepted so far: the state slots keep their last value when a frame is
+/// lost, late or rejected, so a controller that must not act on stale data
+/// (the MIVIDA LPV law) knows a sample is new when this count advanced. It
+/// takes no commands.
 #[derive(Debug, Clone)]
 pub struct MividaAccelDriver {
     name: String,
@@ -221,6 +226,7 @@ pub struct MividaAccelDriver {
     last: Option<MividaAccel>,
     bias_mps2: [f64; 3],
     gain: [f64; 3],
+    accepted: u64,
 }
 
 impl MividaAccelDriver {
@@ -232,6 +238,7 @@ impl MividaAccelDriver {
             last: None,
             bias_mps2: [0.0; 3],
             gain: [1.0; 3],
+            accepted: 0,
         }
     }
     /// Apply a calibration: each axis reads (m − bias)/gain, m/s²
@@ -286,6 +293,8 @@ impl DeviceDriver for MividaAccelDriver {
                 put(state, k, (mk - self.bias_mps2[k]) / self.gain[k]);
             }
             put(state, 3, flag(a.mivida_accel_saturated));
+            self.accepted += 1;
+            put(state, 4, self.accepted as f64);
             self.last = Some(a);
         }
         Ok(outcome)

@@ -6,7 +6,7 @@
 //! absolute displacement along its PMA axis. Equations of motion:
 //!
 //! ```text
-//! M q̈ = −K q − C q̇ + e₀ F_sh(t) − Σᵢ lᵢ (k₃ᵢ sᵢ³ + c₂ᵢ ṡᵢ|ṡᵢ| + f_stop,i(sᵢ, ṡᵢ) + k_f,i Iᵢ)
+//! M q̈ = −K q − C q̇ + e_sh F_sh(t) − Σᵢ lᵢ (k₃ᵢ sᵢ³ + c₂ᵢ ṡᵢ|ṡᵢ| + f_stop,i(sᵢ, ṡᵢ) + k_f,i Iᵢ)
 //! M = diag(m_b I₃, m_p I₃, J, m_pm,1..6)
 //! K = k_b E_bᵀE_b + Σⱼ Lⱼᵀ Kⱼ Lⱼ + Σᵢ kᵢ lᵢ lᵢᵀ        (C likewise)
 //! Lⱼ q = u_p + θ_p × rⱼ − u_b                          (mount j's deflection)
@@ -87,6 +87,8 @@ pub struct PlatformModel {
     alloc_a_per_n: [[f64; 3]; PMA_COUNT],
     accel_bandwidth_hz: f64,
     accel_scale: [f64; 3],
+    /// Unit direction of the shaker's force on the base (base x, y, z).
+    shaker_direction: [f64; 3],
 }
 
 /// What the linearised model's outputs are.
@@ -220,6 +222,7 @@ impl PlatformModel {
                 1.0 + p.accel.scale_error[1],
                 1.0 + p.accel.scale_error[2],
             ],
+            shaker_direction: p.shaker.unit_direction().unwrap_or([1.0, 0.0, 0.0]),
         })
     }
 
@@ -268,7 +271,9 @@ impl PlatformModel {
         let mk = self.minv * self.k;
         let mc = self.minv * self.c;
         let mut bq = SMatrix::<f64, NQ, 7>::zeros();
-        bq[(BASE_X, 0)] = 1.0;
+        for (k, d) in self.shaker_direction.iter().enumerate() {
+            bq[(BASE_X + k, 0)] = *d;
+        }
         for i in 0..PMA_COUNT {
             let col = -self.l[i] * self.nl[i].kf;
             bq.set_column(1 + i, &col);
@@ -548,7 +553,10 @@ impl PlatformPhysics {
     fn accel(&self, t_s: f64, q: &VecQ, v: &VecQ) -> (VecQ, [bool; PMA_COUNT]) {
         let m = &self.model;
         let mut f = -(m.k * q) - (m.c * v);
-        f[BASE_X] += self.shaker.force_n(t_s) + self.shaker_cmd_n;
+        let fs = self.shaker.force_n(t_s) + self.shaker_cmd_n;
+        for (k, d) in m.shaker_direction.iter().enumerate() {
+            f[BASE_X + k] += d * fs;
+        }
         let mut stop = [false; PMA_COUNT];
         for i in 0..PMA_COUNT {
             let li = &m.l[i];

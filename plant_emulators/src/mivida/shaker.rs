@@ -1,4 +1,4 @@
-//! The inertial shaker on the base: a force along x,
+//! The inertial shaker on the base: a force along x (or `direction`),
 //! `F(t) = A sin φ(t)` for t ≥ `start_s` (0 before), with `φ̇ = 2π ρ(t)` and
 //! φ(start_s) = 0, ρ(t) (Hz) following a programmable profile:
 //!
@@ -65,6 +65,25 @@ pub struct ShakerParams {
     pub start_s: f64,
     /// ρ(t).
     pub profile: ShakerProfile,
+    /// Direction of the force on the base (base axes; normalised; default
+    /// [1, 0, 0], along x). An oblique mount puts the disturbance on every
+    /// axis, as the paper's hardware evidently had it (Table I attenuates y
+    /// and z): the MIVIDA LPV scenarios use one.
+    #[serde(default = "x_axis")]
+    pub direction: [f64; 3],
+}
+
+fn x_axis() -> [f64; 3] {
+    [1.0, 0.0, 0.0]
+}
+
+impl ShakerParams {
+    /// The force direction, normalised (`None` when zero or not finite).
+    pub fn unit_direction(&self) -> Option<[f64; 3]> {
+        let d = self.direction;
+        let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        (n.is_finite() && n > 0.0).then(|| [d[0] / n, d[1] / n, d[2] / n])
+    }
 }
 
 impl ShakerParams {
@@ -72,6 +91,12 @@ impl ShakerParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         non_negative("shaker.amplitude_n", self.amplitude_n)?;
         non_negative("shaker.start_s", self.start_s)?;
+        ParamError::check(
+            self.unit_direction().is_some(),
+            "shaker.direction",
+            self.direction[0],
+            "must be a finite non-zero vector",
+        )?;
         match &self.profile {
             ShakerProfile::Constant { frequency_hz } => {
                 positive("shaker.profile.frequency_hz", *frequency_hz)?
@@ -278,6 +303,7 @@ mod tests {
         let p = ShakerParams {
             amplitude_n: 1.0,
             start_s: 0.0,
+            direction: [1.0, 0.0, 0.0],
             profile: ShakerProfile::Staircase {
                 f0_hz: 35.0,
                 step_hz: 1.0,
@@ -301,6 +327,7 @@ mod tests {
         let p = ShakerParams {
             amplitude_n: 1.0,
             start_s: 0.0,
+            direction: [1.0, 0.0, 0.0],
             profile: ShakerProfile::Ramp {
                 f0_hz: 10.0,
                 f1_hz: 20.0,
