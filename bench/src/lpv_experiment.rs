@@ -199,6 +199,42 @@ pub fn controller_path(
     }
 }
 
+/// Check the file's `outputs` against the command slots of the scenario's
+/// drivers. The format document's example names (`force_x_cmd_n`, …) name the
+/// PMA driver's `force_x_n`, … slots: such a name is taken for the slot
+/// without `_cmd` (a note says so); any other unknown name is an error.
+fn resolve_outputs(
+    sc: &LoadedScenario,
+    f: &mut LpvControllerFile,
+    path: &Path,
+) -> Result<(), BenchError> {
+    let cmds: Vec<&'static str> = crate::graph::drivers(sc)?
+        .iter()
+        .flat_map(|d| d.command_names().iter().copied())
+        .collect();
+    for (i, name) in f.outputs.iter_mut().enumerate() {
+        if cmds.contains(&name.as_str()) {
+            continue;
+        }
+        let alias = name.replace("_cmd_n", "_n");
+        if alias != *name && cmds.contains(&alias.as_str()) {
+            eprintln!(
+                "note: {}: outputs[{i}] '{name}' is written to the command slot '{alias}'",
+                path.display()
+            );
+            *name = alias;
+            continue;
+        }
+        return Err(BenchError::Config(format!(
+            "{}: field `outputs[{i}]`: '{name}' is no command slot of scenario {} (have: {})",
+            path.display(),
+            sc.origin,
+            cmds.join(", ")
+        )));
+    }
+    Ok(())
+}
+
 /// Build the law for a scenario (also used by `graph::controller`).
 pub fn build_controller(
     sc: &LoadedScenario,
@@ -206,7 +242,8 @@ pub fn build_controller(
 ) -> Result<(MividaLpvController, LpvControllerFile, PathBuf), BenchError> {
     let p = params(sc)?;
     let path = controller_path(sc, &p, given)?;
-    let f = load_controller_file(sc, &path)?;
+    let mut f = load_controller_file(sc, &path)?;
+    resolve_outputs(sc, &mut f, &path)?;
     let c = MividaLpvController::new(&p, &f)
         .map_err(|e| BenchError::Scenario(format!("{}: [controller.params]: {e}", sc.origin)))?;
     Ok((c, f, path))
