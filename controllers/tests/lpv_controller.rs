@@ -201,6 +201,22 @@ fn stale_samples_hold_then_reset_the_law() {
 }
 
 #[test]
+fn an_unstable_k_closes_at_full_gain() {
+    // g·K_N with g < 1 keeps K's unstable poles: no ramp for an unstable K.
+    let mut c = MividaLpvController::new(&params(), &file(1.5, 1e6)).unwrap();
+    c.start();
+    let mut u = [0.0; 3];
+    for k in 0..=1000 {
+        let t = k as f64 * 1e-3;
+        c.process(t, &[], &state(t, k as f64), &mut u);
+    }
+    assert_eq!(c.mode(), Mode::Closed);
+    let m: std::collections::HashMap<_, _> = c.metrics().into_iter().collect();
+    assert!((m["lpv_k_spectral_radius"] - 1.5).abs() < 1e-9, "{m:?}");
+    assert_eq!(m["lpv_ramp_cycles"], 0.0);
+}
+
+#[test]
 fn saturation_episodes_reset_then_switch_the_law_off() {
     // Unstable K with a small clamp and no plant: every run ends clamped.
     let mut c = MividaLpvController::new(&params(), &file(1.5, 0.05)).unwrap();

@@ -350,6 +350,31 @@ impl LpvControllerFile {
         -2.0 * (2.0 * std::f64::consts::PI * rho_hz * self.ts_s).cos()
     }
 
+    /// Spectral radius of K = Y⁻¹X on its own: the largest |pole|, the roots of
+    /// det(Σ Yᵢ z^{n−i}) (block companion matrix of Y). Above 1, K is unstable
+    /// and must never run open loop (nor through a loop gain below 1).
+    pub fn k_spectral_radius(&self) -> f64 {
+        let (n, m) = (self.order, self.outputs.len());
+        if n == 0 {
+            return 0.0;
+        }
+        let mut c = nalgebra::DMatrix::<f64>::zeros(n * m, n * m);
+        for i in 0..n {
+            for r in 0..m {
+                for k in 0..m {
+                    c[(r, i * m + k)] = -self.y[i + 1][r][k];
+                }
+            }
+        }
+        for i in m..n * m {
+            c[(i, i - m)] = 1.0;
+        }
+        c.complex_eigenvalues()
+            .iter()
+            .map(|l| l.norm())
+            .fold(0.0, f64::max)
+    }
+
     /// The file as JSON text (schema `hilbench.mivida_lpv.v1`), e.g. for tests
     /// that build a law and hand it to the bench.
     pub fn to_json(&self) -> String {
@@ -403,6 +428,8 @@ mod tests {
         assert_eq!(f.n_position, NPosition::Input);
         let again = LpvControllerFile::parse(&f.to_json(), "c.json").unwrap();
         assert_eq!(f, again);
+        // Y = I − 0.5 I z⁻¹: poles at 0.5.
+        assert!((f.k_spectral_radius() - 0.5).abs() < 1e-12);
     }
 
     fn err_of(v: serde_json::Value) -> String {

@@ -15,8 +15,12 @@
 //! # Safety: K may be unstable (it was on the stand-in design), never run it open loop
 //!
 //! - Start-up: the first `open_loop_s` seconds command zero force with the law
-//!   at rest while the estimator converges; then the loop closes bumplessly:
-//!   from zero states, with K_N's input ramped in over `ramp_s` (raised cosine).
+//!   at rest while the estimator converges; then the loop closes bumplessly
+//!   from zero states. With a stable K, K_N's input is also ramped in over
+//!   `ramp_s` (raised cosine). With an unstable K it is not: the loop g·K_N
+//!   with g < 1 keeps K's unstable poles for small g (measured: the design's
+//!   order-4 K, poles up to 1.77, ran away within the ramp every time), so the
+//!   loop closes at full gain, from rest.
 //! - A stale, non-finite or saturated sensor sample, or actuators in their safe
 //!   state: zero force and the law's states held (not advanced: nothing it
 //!   would compute could act). After more than `stale_hold_cycles` such cycles in
@@ -94,7 +98,8 @@ pub struct MividaLpvParams {
     pub controller_file: Option<String>,
     /// Open loop at the start, s: the estimator converges, the law rests.
     pub open_loop_s: f64,
-    /// Bumpless ramp of K_N's input when the loop closes, s.
+    /// Bumpless ramp of K_N's input when the loop closes, s (a stable K only:
+    /// an unstable K closes at full gain, see the module doc).
     pub ramp_s: f64,
     /// Output clamp, N per channel (default: the file's `force_limit_n`; never above it).
     #[serde(default)]
@@ -287,6 +292,7 @@ pub struct MividaLpvController {
     dtheta_max: f64,
     open_loop_s: f64,
     ramp_cycles: u32,
+    k_radius: f64,
     est: EstimatorParams,
     safety: SafetyParams,
     backoff_cycles: u64,
@@ -384,7 +390,13 @@ impl MividaLpvController {
         let [rho_lo, rho_hi] = f.rho_interval_hz;
         // dθ/dρ at ρ̄, per Hz.
         let c = 4.0 * PI * f.ts_s * (2.0 * PI * f.rho_bar_hz * f.ts_s).sin();
-        let ramp_cycles = (p.ramp_s / f.ts_s).round() as u32;
+        let k_radius = f.k_spectral_radius();
+        // An unstable K is never passed through a loop gain below 1 (module doc).
+        let ramp_cycles = if k_radius < 1.0 {
+            (p.ramp_s / f.ts_s).round() as u32
+        } else {
+            0
+        };
         Ok(MividaLpvController {
             command_names: f.outputs.iter().map(|s| leak(s)).collect(),
             state_names,
@@ -404,6 +416,7 @@ impl MividaLpvController {
             },
             open_loop_s: p.open_loop_s,
             ramp_cycles,
+            k_radius,
             est: p.estimator.clone(),
             safety: p.safety.clone(),
             backoff_cycles: (p.safety.saturation_backoff_s / f.ts_s).round() as u64,
@@ -651,6 +664,8 @@ impl Controller for MividaLpvController {
             ("lpv_invalid_samples", c.invalid_samples as f64),
             ("lpv_off", if self.mode == Mode::Off { 1.0 } else { 0.0 }),
             ("lpv_rho_hat_final_hz", self.rho_hat_hz()),
+            ("lpv_k_spectral_radius", self.k_radius),
+            ("lpv_ramp_cycles", f64::from(self.ramp_cycles)),
         ]
     }
 }
