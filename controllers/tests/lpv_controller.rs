@@ -81,6 +81,8 @@ fn params() -> MividaLpvParams {
             update_every: 1,
             min_amplitude_mps2: 1e-4,
             rate_limit: true,
+            jump_hz: 3.0,
+            confirm_s: 0.0,
         },
         safety: SafetyParams {
             sample_seq_state: "accel_sample_seq".into(),

@@ -7,7 +7,7 @@
 //!    counter (`accel_sample_seq`) advanced, every input is finite, the sensor
 //!    does not report saturation and the actuators are not in their safe state.
 //! 2. Estimator ([`super::sdft`]), on fresh samples only: strongest peak in the
-//!    band, ρ̂ clamped to the certified interval [ρ_min, ρ_max], θ(k) then moved
+//!    band (a jump of more than `jump_hz` is taken once it persisted `confirm_s`), ρ̂ clamped to the certified interval [ρ_min, ρ_max], θ(k) then moved
 //!    towards θ(ρ̂) by at most c(ρ̄)·ζ per sample, c = dθ/dρ at ρ̄ (the rate
 //!    bound the design certified, linearised at ρ̄ as the file says).
 //! 3. The law ([`super::law`]) with its output clamp and anti-windup.
@@ -63,6 +63,18 @@ pub struct EstimatorParams {
     /// Limit θ's per-sample change to the certified rate bound ζ.
     #[serde(default = "yes")]
     pub rate_limit: bool,
+    /// A raw estimate further than this from the one in use (Hz) ...
+    #[serde(default = "default_jump_hz")]
+    pub jump_hz: f64,
+    /// ... is taken only once it persisted this long, s (0: at once). In
+    /// closed loop the attenuated tone competes with the loop's noise humps;
+    /// a real frequency change persists, a noise peak does not.
+    #[serde(default)]
+    pub confirm_s: f64,
+}
+
+fn default_jump_hz() -> f64 {
+    f64::INFINITY
 }
 
 /// `[controller.params.safety]`: what stops K from running open loop.
@@ -303,6 +315,8 @@ pub struct MividaLpvController {
     k: u64,
     theta: f64,
     rho_raw: f64,
+    /// The estimate in use (the last accepted raw one), Hz.
+    rho_used: f64,
     last_seq: f64,
     stale_run: u32,
     fresh_run: u32,
@@ -310,6 +324,8 @@ pub struct MividaLpvController {
     ramp_k: u32,
     backoff_until: u64,
     since_update: u32,
+    jump_run: u32,
+    confirm_cycles: u32,
     a: Vec<f64>,
     force: Vec<f64>,
     counters: Counters,
@@ -339,6 +355,14 @@ impl MividaLpvController {
         }
         if !(p.estimator.min_amplitude_mps2 >= 0.0) {
             return Err(bad("estimator.min_amplitude_mps2", "must be ≥ 0".into()));
+        }
+        if !(p.estimator.jump_hz > 0.0)
+            || !(p.estimator.confirm_s >= 0.0 && p.estimator.confirm_s.is_finite())
+        {
+            return Err(bad(
+                "estimator.jump_hz/confirm_s",
+                "jump_hz must be > 0 and confirm_s ≥ 0".into(),
+            ));
         }
         if p.estimator.update_every == 0 {
             return Err(bad("estimator.update_every", "must be ≥ 1".into()));
@@ -426,6 +450,7 @@ impl MividaLpvController {
             k: 0,
             theta: theta_of(f.rho_bar_hz),
             rho_raw: f64::NAN,
+            rho_used: f64::NAN,
             last_seq: f64::NAN,
             stale_run: 0,
             fresh_run: 0,
@@ -433,6 +458,8 @@ impl MividaLpvController {
             ramp_k: 0,
             backoff_until: 0,
             since_update: 0,
+            jump_run: 0,
+            confirm_cycles: (p.estimator.confirm_s / f.ts_s).round() as u32,
             a: vec![0.0; f.inputs.len()],
             force: vec![0.0; f.outputs.len()],
             counters: Counters::default(),
@@ -470,13 +497,26 @@ impl MividaLpvController {
             return;
         }
         self.since_update = 0;
+        let mut accept = false;
         if let Some(p) = self.sdft.peak() {
             if p.amplitude >= self.est.min_amplitude_mps2 && p.frequency_hz.is_finite() {
                 self.rho_raw = p.frequency_hz;
+                // A jump must persist for confirm_s before it is scheduled.
+                if (p.frequency_hz - self.rho_used).abs() > self.est.jump_hz {
+                    self.jump_run = self.jump_run.saturating_add(self.est.update_every);
+                    accept = self.jump_run >= self.confirm_cycles;
+                } else {
+                    self.jump_run = 0;
+                    accept = true;
+                }
             }
         }
-        if self.rho_raw.is_finite() {
-            let rho = self.rho_raw.clamp(self.rho_lo, self.rho_hi);
+        if accept {
+            self.rho_used = self.rho_raw;
+            self.jump_run = 0;
+        }
+        if self.rho_used.is_finite() {
+            let rho = self.rho_used.clamp(self.rho_lo, self.rho_hi);
             let target = -2.0 * (2.0 * PI * rho * self.ts_s).cos();
             let step = (target - self.theta).clamp(-self.dtheta_max, self.dtheta_max);
             let (lo, hi) = if self.theta_lo <= self.theta_hi {

@@ -20,7 +20,8 @@
 //! # Peak and refinement
 //!
 //! Per sample the bins' power is summed over the channels, P(n) = Σ_c |S_{c,n}|²,
-//! and its largest interior bin n* is refined with Jacobsen's three-bin
+//! and its largest interior bin n* (a true local maximum: at the band's edge
+//! it must also beat the guard bin outside) is refined with Jacobsen's three-bin
 //! estimator per channel, δ_c = −Re[(S_{n+1} − S_{n−1}) / (2S_n − S_{n−1} − S_{n+1})],
 //! averaged with weights |S_{c,n*}|², with Candan's factor tan(π/N)/(π/N):
 //! ρ̂ = (n* + δ)/(N Ts). Everything is allocated at construction; [`DampedSdft::push`]
@@ -216,6 +217,19 @@ impl DampedSdft {
             }
         }
         if best == 0 || best_p <= 0.0 || !best_p.is_finite() {
+            return None;
+        }
+        // A peak at the band's edge must be a true local maximum: a hump
+        // outside the band (rising into the guard bin) is no estimate.
+        let power = |b: usize| -> f64 {
+            (0..self.channels)
+                .map(|c| {
+                    let i = c * nb + b;
+                    self.s_re[i] * self.s_re[i] + self.s_im[i] * self.s_im[i]
+                })
+                .sum()
+        };
+        if (best == 1 && power(0) >= best_p) || (best == nb - 2 && power(nb - 1) >= best_p) {
             return None;
         }
         let (mut num, mut den, mut amp2) = (0.0, 0.0, 0.0_f64);
