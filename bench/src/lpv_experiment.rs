@@ -657,7 +657,9 @@ fn analyse(i: &Inputs) -> Result<ExperimentResult, BenchError> {
         ]
     };
     let mut steps = Vec::new();
+    // Mean squares over every window together: Σ rms²·n / Σ n, open and closed.
     let (mut so, mut scl) = ([0.0; 3], [0.0; 3]);
+    let (mut no_all, mut nc_all) = ([0usize; 3], [0usize; 3]);
     let (mut all_hat, mut all_raw) = (Vec::new(), Vec::new());
     for w in &wins {
         let mut ro = [0.0; 3];
@@ -671,6 +673,8 @@ fn analyse(i: &Inputs) -> Result<ExperimentResult, BenchError> {
             att[k] = db(o, c);
             so[k] += o * o * no as f64;
             scl[k] += c * c * nc as f64;
+            no_all[k] += no;
+            nc_all[k] += nc;
         }
         let eh = err_in(w.closed, false);
         let er = err_in(w.closed, true);
@@ -686,7 +690,9 @@ fn analyse(i: &Inputs) -> Result<ExperimentResult, BenchError> {
         all_hat.extend(eh);
         all_raw.extend(er);
     }
-    let attenuation_db = [0, 1, 2].map(|k| 10.0 * (so[k] / scl[k]).log10());
+    let attenuation_db = [0, 1, 2].map(|k| {
+        10.0 * ((so[k] / no_all[k].max(1) as f64) / (scl[k] / nc_all[k].max(1) as f64)).log10()
+    });
 
     // Stability: bounded against the open loop, no saturation runaway.
     let peak = |s: &[CycleSample], slot: usize, from: f64, to: f64| {

@@ -136,7 +136,7 @@ fn designed_controller(dir: &Path) -> Option<PathBuf> {
         dir.join("design").display().to_string(),
     ];
     if let Ok(t) = std::fs::read_to_string(&cfg_src) {
-        let order = std::env::var("HILBENCH_MIVIDA_TEST_ORDER").unwrap_or_else(|_| "6".into());
+        let order = std::env::var("HILBENCH_MIVIDA_TEST_ORDER").unwrap_or_else(|_| "4".into());
         let t: String = t
             .lines()
             .map(|l| {
