@@ -729,7 +729,7 @@ fn analyse(i: &Inputs) -> Result<ExperimentResult, BenchError> {
     let off = i.law.get("lpv_off").copied().unwrap_or(0.0);
     let mut why = Vec::new();
     for k in 0..3 {
-        if !(peak_ratio[k] <= i.cfg.stable_max_peak_ratio) {
+        if peak_ratio[k].is_nan() || peak_ratio[k] > i.cfg.stable_max_peak_ratio {
             why.push(format!(
                 "peak |a_{}| is {:.2}× the open loop's (bound {})",
                 AXES[k], peak_ratio[k], i.cfg.stable_max_peak_ratio

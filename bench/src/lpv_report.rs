@@ -376,12 +376,9 @@ mod svg {
 
     pub fn all(p: &Plots) -> Result<Vec<(String, String)>, String> {
         let mut out = Vec::new();
-        for k in 0..p.accel.len() {
+        for (k, axis) in AXES.iter().enumerate().take(p.accel.len()) {
             out.push((
-                format!(
-                    "Acceleration along {}: open vs closed loop (Figs. 8, 9)",
-                    AXES[k]
-                ),
+                format!("Acceleration along {axis}: open vs closed loop (Figs. 8, 9)"),
                 accel_svg(p, k)?,
             ));
         }

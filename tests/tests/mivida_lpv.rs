@@ -37,10 +37,13 @@ fn good_controller() -> serde_json::Value {
     })
 }
 
+/// A change that spoils a good controller file.
+type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+
 #[test]
 fn bad_controller_file_is_refused_naming_file_and_field() {
     let d = tempfile::tempdir().unwrap();
-    let cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    let cases: Vec<(&str, Edit, &str)> = vec![
         (
             "beta",
             Box::new(|v| v["beta"] = serde_json::json!(1.2)),

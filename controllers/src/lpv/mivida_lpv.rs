@@ -353,12 +353,12 @@ impl MividaLpvController {
         if !(p.ramp_s >= 0.0 && p.ramp_s.is_finite()) {
             return Err(bad("ramp_s", format!("{}: must be ≥ 0", p.ramp_s)));
         }
-        if !(p.estimator.min_amplitude_mps2 >= 0.0) {
+        if p.estimator.min_amplitude_mps2.is_nan() || p.estimator.min_amplitude_mps2 < 0.0 {
             return Err(bad("estimator.min_amplitude_mps2", "must be ≥ 0".into()));
         }
-        if !(p.estimator.jump_hz > 0.0)
-            || !(p.estimator.confirm_s >= 0.0 && p.estimator.confirm_s.is_finite())
-        {
+        let jump_ok = p.estimator.jump_hz > 0.0;
+        let confirm_ok = p.estimator.confirm_s >= 0.0 && p.estimator.confirm_s.is_finite();
+        if !jump_ok || !confirm_ok {
             return Err(bad(
                 "estimator.jump_hz/confirm_s",
                 "jump_hz must be > 0 and confirm_s ≥ 0".into(),
