@@ -1,7 +1,7 @@
 //! Offline design of the MIVIDA data-driven LPV disturbance-rejection
-//! controller (Klauser & Karimi, `data-driven-lpv-mivida.md`, sections II–III;
-//! issue 4, design half). Pure functions on frequency-response data; the run
-//! time (SDFT, the time-varying law) lives elsewhere.
+//! controller (`data-driven-lpv-mivida.md`, sections II–III), pure functions
+//! on frequency-response data, and its run time (sections III-B, IV-B), as
+//! read from the design's `controller.json` (`docs/mivida-controller-format.md`).
 //!
 //! The law is K_N(z, θ(k)) = K(z) N(z, θ(k)) (eq. 10), K = Y⁻¹X, in negative
 //! feedback u = −K_N a, with N *after* K (`n_position = "output"`):
@@ -19,6 +19,16 @@
 //! - [`closed_loop`]: frozen-θ closed-loop eigenvalues on a state-space plant;
 //! - [`certify`]: the optimiser-independent certificate on a fine grid;
 //! - [`grid`]: design-grid placement.
+//!
+//! Run time:
+//! - [`controller_file`]: `controller.json` (schema `hilbench.mivida_lpv.v1`), read and checked;
+//! - [`sdft`]: the damped sliding DFT on the measured accelerations and the
+//!   interpolated strongest peak ρ̂(k) (section IV-B);
+//! - [`law`]: K_N(z, θ(k)) as difference equations on the X, Y coefficients,
+//!   with output saturation and anti-windup;
+//! - [`mivida_lpv`]: the [`crate::Controller`]: estimator → θ(k) → law, with the
+//!   safety logic (start-up, stale sensor frames, saturation episodes) and the
+//!   law's own task execution time.
 
 // Index loops mirror the matrix algebra.
 #![allow(clippy::needless_range_loop)]
@@ -27,12 +37,16 @@ pub mod alg1;
 pub mod alg2;
 pub mod certify;
 pub mod closed_loop;
+pub mod controller_file;
 pub mod data;
 pub mod grid;
+pub mod law;
 pub mod lft;
 pub mod lmis;
+pub mod mivida_lpv;
 pub mod notch;
 pub mod poly;
+pub mod sdft;
 pub mod sdp;
 
 pub use alg1::{algorithm1, Alg1Config, Alg1Iteration, Alg1Result, RateModel};
