@@ -233,8 +233,9 @@ struct AutopilotScenarioParams {
     design: Option<String>,
     /// Gain law: interpolate (26), hard_switch, linear.
     schedule: controllers::autopilot::Schedule,
-    /// Overlaps [b_i, c_i] of neighbouring design points' neighbourhoods, Mach.
-    overlaps_mach: Vec<[f64; 2]>,
+    /// Overlaps [b_i, c_i] of neighbouring design points' neighbourhoods,
+    /// Mach, or "computed" (the design's covering sweep).
+    overlaps_mach: AutopilotOverlaps,
     /// Fin command limit, rad.
     max_fin_rad: f64,
     /// Mach step of the run-time plant table.
@@ -246,6 +247,14 @@ struct AutopilotScenarioParams {
     /// Recovery band of |η − r|, g. Default 0.5.
     #[serde(default = "default_disturbance_band")]
     disturbance_band_g: f64,
+}
+
+/// `overlaps_mach`: a list of [b_i, c_i], or the word "computed".
+#[derive(Debug, Clone, serde::Deserialize)]
+#[serde(untagged)]
+enum AutopilotOverlaps {
+    Given(Vec<[f64; 2]>),
+    Computed(String),
 }
 
 fn default_disturbance_band() -> f64 {
@@ -272,10 +281,19 @@ fn autopilot(
         ),
     };
     let cfg = AutopilotDesignConfig::parse(&text, &origin)?;
+    let overlaps = match &p.overlaps_mach {
+        AutopilotOverlaps::Given(v) => Some(v.as_slice()),
+        AutopilotOverlaps::Computed(w) if w == "computed" => None,
+        AutopilotOverlaps::Computed(w) => {
+            return Err(err(format!(
+                "overlaps_mach = \"{w}\": expected [[b, c], ...] or \"computed\""
+            )))
+        }
+    };
     let t = tables(
         &cfg,
         p.schedule,
-        &p.overlaps_mach,
+        overlaps,
         p.max_fin_rad,
         p.plant_grid_step,
         1.0 / sc.scenario.cycle_hz,

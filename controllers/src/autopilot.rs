@@ -20,7 +20,9 @@
 //!   (K_i, L_i); inside, with μ = (c_i − ρ)/(c_i − b_i),
 //!   K = (μ K_i P_i + (1 − μ) K_{i+1} P_{i+1}) P(ρ)⁻¹ = μ K_i + (1 − μ) K_{i+1}
 //!   (P_1 = … = P_q, Theorem 1) and
-//!   L = Q(ρ)⁻¹ (μ Q_i L_i + (1 − μ) Q_{i+1} L_{i+1}), Q(ρ) = μ Q_i + (1 − μ) Q_{i+1};
+//!   L = Q(ρ)⁻¹ (μ Q_i L_i + (1 − μ) Q_{i+1} L_{i+1}), Q(ρ) = μ Q_i + (1 − μ) Q_{i+1},
+//!   with the Q_i of LMI (24) ([`QSource::Lmi`]; a Lyapunov fallback only
+//!   when that LMI is infeasible, reported as `q_from_lmi` = 0);
 //! - `hard_switch`: the local controller of the nearer design point;
 //! - `linear`: naive linear interpolation of K and L over the overlaps.
 //!
@@ -59,6 +61,18 @@ pub enum Schedule {
     HardSwitch,
     /// Linear interpolation of K and L over each overlap.
     Linear,
+}
+
+/// Where the Q_i of law (26) come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QSource {
+    /// The solution of LMI (8)/(24) with a common P (the paper's law).
+    Lmi,
+    /// FALLBACK, not the paper's law: Lyapunov matrices of each point's
+    /// observer error, (A_s,i + L_i C_s,i)ᵀ Q_i + Q_i (…) = −I, used only
+    /// when the common-P LMI is infeasible.
+    LyapunovFallback,
 }
 
 /// One node of the plant table (a Mach grid point).
@@ -112,6 +126,8 @@ pub struct AutopilotTables {
     pub overlaps: Vec<[f64; 2]>,
     /// Gain law.
     pub schedule: Schedule,
+    /// Where the Q_i come from (reported as the metric `q_from_lmi`).
+    pub q_source: QSource,
     /// Fin command limit, rad.
     pub max_fin_rad: f64,
     /// Cycle, s.
@@ -390,6 +406,14 @@ impl Controller for AutopilotController {
                     .map_or(f64::NAN, |td| self.dist_last_out_s - td),
             ),
             ("disturbance_peak_g", self.dist_peak_g),
+            (
+                "q_from_lmi",
+                if self.t.q_source == QSource::Lmi {
+                    1.0
+                } else {
+                    0.0
+                },
+            ),
             ("mach_min", self.mach_min),
             ("mach_max", self.mach_max),
             (

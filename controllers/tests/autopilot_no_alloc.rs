@@ -68,6 +68,7 @@ fn process_does_not_allocate_across_an_overlap() {
             points: vec![gains(1.5, 1.0), gains(3.0, 2.0)],
             overlaps: vec![[2.0, 2.5]],
             schedule,
+            q_source: controllers::autopilot::QSource::Lmi,
             max_fin_rad: 0.5,
             cycle_s: 1e-3,
             disturbance_t_s: Some(1.0),

@@ -50,6 +50,18 @@ pub struct AutopilotDesignConfig {
     pub covering_min_margin: f64,
     /// Mach step of the covering sweep.
     pub covering_step: f64,
+    /// Where LMI (8) is imposed for each C_i (`active` or `covering`).
+    pub lmi_region: super::autopilot_lmi::LmiRegion,
+    /// Mach step of the LMI grid.
+    pub lmi_step: f64,
+    /// Margin ε of the strict LMIs: F ⪯ −ε I, P, Q_i ⪰ ε I.
+    pub lmi_eps: f64,
+    /// Rate stage: g_i ≤ (1 + lmi_level_slack) × the first stage's g_i.
+    pub lmi_level_slack: f64,
+    /// Relaxed problem (when infeasible): P, Q_i ⪯ lmi_bound · I.
+    pub lmi_bound: f64,
+    /// Relaxed problem: g_i ≤ lmi_g_max.
+    pub lmi_g_max: f64,
     /// Margin grid start, rad/s.
     pub margin_w_min: f64,
     /// Margin grid end, rad/s.
@@ -116,6 +128,11 @@ impl AutopilotDesignConfig {
         pos("margin_w_min", c.margin_w_min)?;
         pos("covering_min_margin", c.covering_min_margin)?;
         pos("covering_step", c.covering_step)?;
+        pos("lmi_step", c.lmi_step)?;
+        pos("lmi_eps", c.lmi_eps)?;
+        pos("lmi_bound", c.lmi_bound)?;
+        pos("lmi_level_slack", c.lmi_level_slack)?;
+        pos("lmi_g_max", c.lmi_g_max)?;
         if !(c.margin_w_max > c.margin_w_min && c.margin_w_max.is_finite()) {
             return Err(cfg_err("margin_w_max", "must be finite and > margin_w_min"));
         }
@@ -405,6 +422,18 @@ pub fn covering(
     }
 }
 
+/// The overlaps law (26) flies: the computed ones when every pair of
+/// neighbours overlaps, else the paper's Table 4.
+pub fn flown_overlaps(cov: &Covering) -> Vec<[f64; 2]> {
+    match cov.overlaps.iter().copied().collect::<Option<Vec<_>>>() {
+        Some(v) => v,
+        None => PAPER_OVERLAPS.to_vec(),
+    }
+}
+
+/// The paper's Table 4 overlaps [b_i, c_i], Mach.
+pub const PAPER_OVERLAPS: [[f64; 2]; 3] = [[1.6, 1.8], [2.1, 2.2], [2.7, 2.8]];
+
 /// Rows of a matrix, for JSON.
 fn rows(m: &DMatrix<f64>) -> Value {
     Value::Array(
@@ -462,37 +491,63 @@ fn to_s5(m: &DMatrix<f64>) -> controllers::autopilot::Mat5 {
 }
 
 /// The run-time autopilot's tables: the local gains K_i, L_i of the design,
-/// Q_i (see below), and the shaped plant on a Mach grid of `grid_step` from
-/// the first to the last design point (weights interpolated linearly in Mach
-/// between the design points).
+/// Q_i (see below), the overlaps (`None`: the computed ones of
+/// [`flown_overlaps`]), and the shaped plant on a Mach grid of `grid_step`
+/// from the first to the last design point (weights interpolated linearly in
+/// Mach between the design points).
 ///
-/// Q_i solves (A_s,i + L_i C_s,i)ᵀ Q_i + Q_i (A_s,i + L_i C_s,i) = −I: a
-/// Lyapunov matrix of each point's observer error, standing in for the Q_i of
-/// LMI (8)/(24), which is not computed yet.
+/// Q_i: the solution of LMI (24) with a common P
+/// ([`super::autopilot_lmi::certify`]) when its certificate holds (the
+/// paper's law); otherwise, as a FALLBACK labelled
+/// [`controllers::autopilot::QSource::LyapunovFallback`], the Lyapunov
+/// matrices (A_s,i + L_i C_s,i)ᵀ Q_i + Q_i (A_s,i + L_i C_s,i) = −I. Only
+/// law (26) uses Q_i, so the LMI is solved only for `Schedule::Interpolate`.
 pub fn tables(
     cfg: &AutopilotDesignConfig,
     schedule: controllers::autopilot::Schedule,
-    overlaps: &[[f64; 2]],
+    overlaps: Option<&[[f64; 2]]>,
     max_fin_rad: f64,
     grid_step: f64,
     cycle_s: f64,
     disturbance: (Option<f64>, f64),
 ) -> Result<controllers::autopilot::AutopilotTables, BenchError> {
     use controllers::autopilot::{
-        AutopilotTables, LocalGains, Mat25, Mat52, PlantNode, Row5, Vec5,
+        AutopilotTables, LocalGains, Mat25, Mat52, PlantNode, QSource, Row5, Schedule, Vec5,
     };
     if !(grid_step.is_finite() && grid_step > 0.0) {
         return Err(cfg_err("plant_grid_step", "must be finite and > 0"));
     }
     let (designs, model, params, _) = compute(cfg)?;
+    let cov = covering(&model, &params, cfg, &designs);
+    let overlaps = match overlaps {
+        Some(o) => o.to_vec(),
+        None => flown_overlaps(&cov),
+    };
+    let lmi_q = if schedule == Schedule::Interpolate {
+        let cert =
+            super::autopilot_lmi::certify(&model, &params, cfg, &designs, &overlaps, &cov.u)?;
+        cert.ok.then_some(cert.q)
+    } else {
+        None
+    };
+    let q_source = if lmi_q.is_some() {
+        QSource::Lmi
+    } else {
+        QSource::LyapunovFallback
+    };
     let mut points = Vec::new();
-    for d in &designs {
+    for (i, d) in designs.iter().enumerate() {
         if d.shaped.n() != controllers::autopilot::NS {
             return Err(cfg_err("points", "shaped plant must have 5 states"));
         }
-        let acl = &d.shaped.a + &d.ncf.l * &d.shaped.c;
-        let q = controllers::robust::lyapunov(&acl, &DMatrix::identity(5, 5))
-            .ok_or_else(|| cfg_err("points", "observer error dynamics not stable"))?;
+        let q = match &lmi_q {
+            Some(q) => q[i].clone(),
+            None => {
+                let acl = &d.shaped.a + &d.ncf.l * &d.shaped.c;
+                controllers::robust::lyapunov(&acl, &DMatrix::identity(5, 5))
+                    .ok_or_else(|| cfg_err("points", "observer error dynamics not stable"))?
+            }
+        };
         points.push(LocalGains {
             mach: d.weights.mach,
             k: Row5::from_fn(|_, j| d.ncf.k[(0, j)]),
@@ -528,8 +583,9 @@ pub fn tables(
     Ok(AutopilotTables {
         plant,
         points,
-        overlaps: overlaps.to_vec(),
+        overlaps,
         schedule,
+        q_source,
         max_fin_rad,
         cycle_s,
         disturbance_t_s: disturbance.0,
@@ -541,6 +597,24 @@ pub fn tables(
 pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, BenchError> {
     let (designs, model, params, origin) = compute(cfg)?;
     let cov = covering(&model, &params, cfg, &designs);
+    let overlaps = flown_overlaps(&cov);
+    let cert = super::autopilot_lmi::certify(&model, &params, cfg, &designs, &overlaps, &cov.u)?;
+    let (rate_bound, rate_bound_literal, taus) =
+        super::autopilot_lmi::rate_bound(&model, &params, cfg, &designs, &overlaps, &cert);
+    eprintln!(
+        "LMI (24): {} ({}, {} iterations, {} loops), worst largest eigenvalue {:.3e}, g {:?}, relaxed t {:.3e}, {:.2} s; rate bound {:.4}/s (per overlap {:?}; paper's (41) literally {:.4}/s)",
+        if cert.ok { "certificate holds" } else { "NO certificate" },
+        cert.status,
+        cert.iterations,
+        cert.loops.len(),
+        cert.worst_max_eig,
+        cert.g,
+        cert.relaxed_t,
+        cert.solve_time_s,
+        rate_bound,
+        taus,
+        rate_bound_literal
+    );
     std::fs::create_dir_all(out).map_err(|e| BenchError::Io(format!("{}: {e}", out.display())))?;
     let points: Vec<Value> = designs
         .iter()

@@ -5,3 +5,4 @@
 //!   designs in observer form (issue 5).
 
 pub mod autopilot;
+pub mod autopilot_lmi;

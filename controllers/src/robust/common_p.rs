@@ -19,6 +19,15 @@
 //! and g_i ≤ g_max: the smallest achievable largest eigenvalue of the
 //! matrices (8) with the normalisation P, Q_i ⪯ bound I (t < 0: feasible).
 //!
+//! Conditioning: the SDP is solved in the coordinates x̃ = T x, T diagonal
+//! from Osborne's balancing of Σ_j |A_j| over the loops (the fin servo's
+//! states are two orders of magnitude apart); P = T⁻¹ P̃ T⁻¹ and
+//! Q_i = T Q̃_i T are returned in the original coordinates (the congruence
+//! of [`ObserverLoop::scaled`]).
+//!
+//! [`Objective::RateMargin`]: a second stage searching, at levels capped
+//! near the first stage's, for P, Q_i with room for a scheduling rate.
+//!
 //! The returned P, Q_i, g_i are re-checked by the caller with
 //! [`super::lmi::max_eig`], outside the solver.
 
@@ -46,7 +55,7 @@ pub enum CommonPError {
 }
 
 /// What the SDP minimises (see the module doc).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Objective {
     /// min Σ g_i, strict LMIs with margin ε.
     SumOfLevels,
@@ -56,6 +65,19 @@ pub enum Objective {
         bound: f64,
         /// Upper bound of each g_i.
         g_max: f64,
+    },
+    /// Two stages: first `SumOfLevels` (g*_i, and δ = max_i ‖Q*_{i+1} − Q*_i‖₂
+    /// in the solver's coordinates); then max r ≥ 0 with
+    /// F_j + r w_j E ⪯ −ε I (E: the (2,2) block's selector, w_j: the loop's
+    /// `rate_weight`), −δ I ⪯ Q_{i+1} − Q_i ⪯ δ I and g_i ≤ (1 + level_slack)
+    /// g*_i: a search for P, Q_i with room for a scheduling rate (the first
+    /// stage is feasible for it with r = 0; the bound itself is computed from
+    /// the result by the caller). If the second stage fails, the first's answer.
+    RateMargin {
+        /// Relative slack of the levels in the second stage.
+        level_slack: f64,
+        /// Per loop (same order): 1/(c_i − b_i) inside an overlap, else 0.
+        rate_weight: Vec<f64>,
     },
 }
 
@@ -68,7 +90,8 @@ pub struct CommonPSolution {
     pub q: Vec<DMatrix<f64>>,
     /// Levels g_1 … g_q.
     pub g: Vec<f64>,
-    /// t of [`Objective::MaxEigenvalue`] (NaN for `SumOfLevels`).
+    /// t of [`Objective::MaxEigenvalue`], r of [`Objective::RateMargin`]
+    /// (NaN for `SumOfLevels`).
     pub t: f64,
     /// Clarabel's status, as text.
     pub status: String,
@@ -131,12 +154,87 @@ struct Psd {
     terms: Vec<(usize, DMatrix<f64>)>,
 }
 
+/// Diagonal t (x̃ = diag(t) x) balancing the summed magnitudes of the loops' A
+/// (Osborne: row and column norms equal off the diagonal).
+pub fn balancing(loops: &[(usize, ObserverLoop)]) -> Vec<f64> {
+    let n = loops.first().map_or(0, |l| l.1.n());
+    let mut m = DMatrix::<f64>::zeros(n, n);
+    for (_, l) in loops {
+        m += l.a.abs();
+    }
+    let mut t = vec![1.0; n];
+    for _ in 0..50 {
+        for i in 0..n {
+            let (mut r, mut c) = (0.0, 0.0);
+            for j in 0..n {
+                if j != i {
+                    r += (m[(i, j)] * t[i] / t[j]).powi(2);
+                    c += (m[(j, i)] * t[j] / t[i]).powi(2);
+                }
+            }
+            if r > 0.0 && c > 0.0 {
+                t[i] *= (c / r).sqrt().sqrt();
+            }
+        }
+    }
+    t
+}
+
 /// Solve (24) for `loops` = (region i, loop of C_i at one frozen value).
 pub fn solve_common_p(
     loops: &[(usize, ObserverLoop)],
     regions: usize,
     eps: f64,
     objective: Objective,
+) -> Result<CommonPSolution, CommonPError> {
+    let t = balancing(loops);
+    let scaled: Vec<(usize, ObserverLoop)> =
+        loops.iter().map(|(i, l)| (*i, l.scaled(&t))).collect();
+    let mut s = match &objective {
+        Objective::RateMargin {
+            level_slack,
+            rate_weight,
+        } => {
+            let first = solve_scaled(&scaled, regions, eps, &Objective::SumOfLevels, None)?;
+            let dq = (1..regions)
+                .map(|i| (&first.q[i] - &first.q[i - 1]).singular_values().max())
+                .fold(0.0, f64::max);
+            let g_cap: Vec<f64> = first.g.iter().map(|g| g * (1.0 + level_slack)).collect();
+            match solve_scaled(
+                &scaled,
+                regions,
+                eps,
+                &objective,
+                Some((&g_cap, rate_weight, dq)),
+            ) {
+                Ok(mut second) => {
+                    second.status = format!("{} / rate stage {}", first.status, second.status);
+                    second.iterations += first.iterations;
+                    second.solve_time_s += first.solve_time_s;
+                    second
+                }
+                Err(e) => CommonPSolution {
+                    status: format!("{} / rate stage failed ({e})", first.status),
+                    ..first
+                },
+            }
+        }
+        _ => solve_scaled(&scaled, regions, eps, &objective, None)?,
+    };
+    let n = t.len();
+    let tinv = DMatrix::from_fn(n, n, |i, j| if i == j { 1.0 / t[i] } else { 0.0 });
+    let tm = DMatrix::from_fn(n, n, |i, j| if i == j { t[i] } else { 0.0 });
+    s.p = &tinv * &s.p * &tinv;
+    s.q = s.q.iter().map(|q| &tm * q * &tm).collect();
+    Ok(s)
+}
+
+fn solve_scaled(
+    loops: &[(usize, ObserverLoop)],
+    regions: usize,
+    eps: f64,
+    objective: &Objective,
+    stage2: Option<(&[f64], &[f64], f64)>,
 ) -> Result<CommonPSolution, CommonPError> {
     let first = &loops.first().ok_or(CommonPError::Input("no loop given"))?.1;
     let n = first.n();
@@ -158,11 +256,22 @@ pub fn solve_common_p(
     let g_var = |i: usize| nt * (1 + regions) + i;
     let t_var = nt * (1 + regions) + regions;
     let relaxed = matches!(objective, Objective::MaxEigenvalue { .. });
-    let nvar = t_var + usize::from(relaxed);
+    let rate = match stage2 {
+        Some((g_cap, rate_weight, dq)) => {
+            if g_cap.len() != regions || rate_weight.len() != loops.len() {
+                return Err(CommonPError::Input(
+                    "RateMargin needs one rate_weight per loop",
+                ));
+            }
+            Some((g_cap, rate_weight, dq))
+        }
+        None => None,
+    };
+    let nvar = t_var + usize::from(relaxed || rate.is_some());
     let zero_n = DMatrix::zeros(n, n);
     let eye_n = DMatrix::<f64>::identity(n, n);
     let mut psd = Vec::new();
-    for (i, lp) in loops {
+    for (jl, (i, lp)) in loops.iter().enumerate() {
         let f0 = lmi8(lp, &zero_n, &zero_n, 0.0);
         let mut terms = Vec::new();
         // −F: coefficients are −(F(E_k) − F₀).
@@ -175,6 +284,16 @@ pub fn solve_common_p(
         let m0 = if relaxed {
             terms.push((t_var, DMatrix::identity(size, size)));
             -f0
+        } else if let Some((_, w, _)) = rate {
+            if w[jl] != 0.0 {
+                // −F − r w E − εI ⪰ 0.
+                let mut e = DMatrix::zeros(size, size);
+                for k in n..2 * n {
+                    e[(k, k)] = -w[jl];
+                }
+                terms.push((t_var, e));
+            }
+            -f0 - DMatrix::<f64>::identity(size, size) * eps
         } else {
             -f0 - DMatrix::<f64>::identity(size, size) * eps
         };
@@ -188,7 +307,7 @@ pub fn solve_common_p(
         });
         if let Objective::MaxEigenvalue { bound, .. } = objective {
             psd.push(Psd {
-                m0: &eye_n * bound,
+                m0: &eye_n * *bound,
                 terms: (0..nt).map(|k| (var(k), -basis(n, k))).collect(),
             });
         }
@@ -196,6 +315,22 @@ pub fn solve_common_p(
     lower_upper(&p_var);
     for i in 0..regions {
         lower_upper(&|k| q_var(i, k));
+    }
+    if let Some((_, _, dq)) = rate {
+        // δ I ∓ (Q_{i+1} − Q_i) ⪰ 0.
+        for i in 0..regions.saturating_sub(1) {
+            for sign in [1.0, -1.0] {
+                let mut terms = Vec::new();
+                for k in 0..nt {
+                    terms.push((q_var(i + 1, k), basis(n, k) * -sign));
+                    terms.push((q_var(i, k), basis(n, k) * sign));
+                }
+                psd.push(Psd {
+                    m0: &eye_n * dq,
+                    terms,
+                });
+            }
+        }
     }
     // Assemble A (triplets), b and the cones.
     let (mut ri, mut ci, mut vi) = (Vec::new(), Vec::new(), Vec::new());
@@ -223,19 +358,33 @@ pub fn solve_common_p(
         vi.push(-1.0);
         b.push(0.0);
         nonneg += 1;
-        if let Objective::MaxEigenvalue { g_max, .. } = objective {
+        let cap = match objective {
+            Objective::MaxEigenvalue { g_max, .. } => Some(*g_max),
+            _ => rate.map(|(g_cap, _, _)| g_cap[i]),
+        };
+        if let Some(cap) = cap {
             ri.push(b.len());
             ci.push(g_var(i));
             vi.push(1.0);
-            b.push(g_max);
+            b.push(cap);
             nonneg += 1;
         }
+    }
+    if rate.is_some() {
+        // r ≥ 0.
+        ri.push(b.len());
+        ci.push(t_var);
+        vi.push(-1.0);
+        b.push(0.0);
+        nonneg += 1;
     }
     cones.push(NonnegativeConeT(nonneg));
     let a = CscMatrix::new_from_triplets(b.len(), nvar, ri, ci, vi);
     let mut c = vec![0.0; nvar];
     if relaxed {
         c[t_var] = 1.0;
+    } else if rate.is_some() {
+        c[t_var] = -1.0;
     } else {
         for i in 0..regions {
             c[g_var(i)] = 1.0;
@@ -265,7 +414,11 @@ pub fn solve_common_p(
             .map(|i| unpack(n, &x[q_var(i, 0)..q_var(i, 0) + nt]))
             .collect(),
         g: (0..regions).map(|i| x[g_var(i)]).collect(),
-        t: if relaxed { x[t_var] } else { f64::NAN },
+        t: if relaxed || rate.is_some() {
+            x[t_var]
+        } else {
+            f64::NAN
+        },
         status,
         iterations: sol.iterations,
         solve_time_s: sol.solve_time,

@@ -99,6 +99,27 @@ impl ObserverLoop {
         2 * self.n() + self.nw() + self.nz()
     }
 
+    /// The same loop in the coordinates x̃ = diag(t) x: Ã = T A T⁻¹,
+    /// B̃ = T B, C̃ = C T⁻¹, K̃ = K T⁻¹, L̃ = T L. LMI (8) holds for it with
+    /// (T P T, T⁻¹ Q T⁻¹, g) exactly when it holds for this loop with (P, Q, g).
+    pub fn scaled(&self, t: &[f64]) -> ObserverLoop {
+        let n = self.n();
+        let left = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(t));
+        let right = DMatrix::from_fn(n, n, |i, j| if i == j { 1.0 / t[i] } else { 0.0 });
+        ObserverLoop {
+            a: &left * &self.a * &right,
+            b_u: &left * &self.b_u,
+            b_w: &left * &self.b_w,
+            c_y: &self.c_y * &right,
+            d_y: self.d_y.clone(),
+            c_z: &self.c_z * &right,
+            d_z: self.d_z.clone(),
+            d_uz: self.d_uz.clone(),
+            k: &self.k * &right,
+            l: &left * &self.l,
+        }
+    }
+
     /// The closed loop in the error coordinates (x, e = x − x̂) of eq. (10).
     pub fn error_form(&self) -> StateSpace {
         let n = self.n();
@@ -224,6 +245,16 @@ mod tests {
         let mut r = DMatrix::identity(size, size);
         r.view_mut((0, 0), (n, n)).copy_from(&p);
         let congruent = &r * brl * &r;
-        assert!((congruent - f8).abs().max() < 1e-12);
+        assert!((congruent - &f8).abs().max() < 1e-12);
+        // Scaled coordinates: (8) of the scaled loop at (T P T, T⁻¹ Q T⁻¹) is
+        // the congruence diag(T, T⁻¹, I, I) of (8).
+        let t = [3.0, 0.25];
+        let tm = DMatrix::from_fn(2, 2, |i, j| if i == j { t[i] } else { 0.0 });
+        let ti = DMatrix::from_fn(2, 2, |i, j| if i == j { 1.0 / t[i] } else { 0.0 });
+        let fs = lmi8(&lp.scaled(&t), &(&tm * &p * &tm), &(&ti * &q * &ti), g);
+        let mut c = DMatrix::identity(size, size);
+        c.view_mut((0, 0), (n, n)).copy_from(&tm);
+        c.view_mut((n, n), (n, n)).copy_from(&ti);
+        assert!((&c * &f8 * &c - fs).abs().max() < 1e-12);
     }
 }
