@@ -17,8 +17,8 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
-PY_PKGS=(python-can msgpack cantools mcap numpy scipy control)
-if ! python3 -c "import can, msgpack, cantools, mcap, numpy, scipy, control" 2>/dev/null; then
+PY_PKGS=(python-can msgpack cantools mcap numpy scipy control cvxpy clarabel)
+if ! python3 -c "import can, msgpack, cantools, mcap, numpy, scipy, control, cvxpy, clarabel" 2>/dev/null; then
   echo "setup: pip install ${PY_PKGS[*]}" >&2
   python3 -m pip install -q --disable-pip-version-check "${PY_PKGS[@]}"
 fi

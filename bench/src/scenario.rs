@@ -47,6 +47,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         "autopilot-robust",
         include_str!("../../scenarios/autopilot-robust.toml"),
     ),
+    (
+        "autopilot-compare",
+        include_str!("../../scenarios/autopilot-compare.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.

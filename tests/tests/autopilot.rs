@@ -159,6 +159,65 @@ fn design_matches_scipy_and_python_control_and_meets_table1() {
     }
 }
 
+/// LMI (8)/(24) (common P, clarabel): `lmi_certificate_ok` is computed, not
+/// assumed. The summary's flag equals lmi.json's, which equals "every
+/// assembled matrix has a negative largest eigenvalue" (the Rust check), and
+/// tests/python/autopilot_lmi_check.py re-assembles every matrix (8) with
+/// numpy from the plant and gain matrices, recomputes the flag from
+/// numpy.linalg.eigvalsh, and solves the first stage again with cvxpy +
+/// CLARABEL (same optimum Σ g_i within 2 %). The rate bound is computed and
+/// compared with the flights' prescribed Mach rate.
+#[test]
+fn lmi_certificate_is_computed_and_matches_numpy_and_cvxpy() {
+    if !require_python(&["numpy", "cvxpy"]) {
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let o = bench(&["design", "autopilot", "--out", d.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let s = summary(d.path());
+    let lmi: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("lmi.json")).unwrap()).unwrap();
+    let nc = s["not_computed"].as_array().unwrap();
+    assert!(
+        !nc.iter()
+            .any(|v| v == "lmi_certificate_ok" || v == "rate_bound_per_s"),
+        "{nc:?}"
+    );
+    let worst = lmi["loops"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["max_eig"].as_f64().unwrap())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let ok = s["lmi_certificate_ok"].as_bool().unwrap();
+    assert_eq!(ok, lmi["lmi_certificate_ok"].as_bool().unwrap());
+    assert_eq!(
+        ok,
+        lmi["feasible"].as_bool().unwrap() && worst < 0.0,
+        "worst {worst}"
+    );
+    assert_eq!(s["lmi"]["worst_max_eig"].as_f64().unwrap(), worst);
+    let rb = s["rate_bound_per_s"].as_f64().unwrap();
+    assert!(rb.is_finite() && rb >= 0.0, "rate bound {rb}");
+    assert_eq!(
+        s["rate_bound_covers_flights"].as_bool().unwrap(),
+        rb > 0.15,
+        "flown rate {}",
+        s["flown_mach_rate_per_s"]
+    );
+    let st = Command::new("python3")
+        .arg(root().join("tests/python/autopilot_lmi_check.py"))
+        .arg(d.path().join("lmi.json"))
+        .arg(d.path().join("controller.json"))
+        .status()
+        .unwrap();
+    assert!(
+        st.success(),
+        "the LMI certificate disagrees with numpy/cvxpy"
+    );
+}
+
 /// Open loop over the simulated bus, Mach held at 3: the airframe starts
 /// trimmed with the fin at zero (C_M(α, 3, 0) = 0, found here by bisection);
 /// a 0.5° gust at 3 s makes the recorded pitch rate ring at the damped
@@ -536,16 +595,14 @@ fn autopilot_robust_to_25_percent_moment_uncertainty() {
     );
 }
 
-/// Comparison (issue 5's autopilot-compare): the flight of autopilot-steps
-/// with the paper's law (26), hard switching at the middle of each overlap,
-/// and naive linear interpolation of K and L. All three must fly stably
-/// within the scenario's bounds; the figures are printed side by side. (On
-/// this flight the three are within a few hundredths of a second of each
-/// other: the local designs are close to one another, and the Q_i of law
-/// (26) are Lyapunov stand-ins until LMI (24) is solved.)
+/// Comparison (scenario autopilot-compare): the paper's law (26) with the
+/// LMI's Q_i and the paper's overlaps, hard switching at the middle of each
+/// overlap, and naive linear interpolation of K and L, flown from the same
+/// file on the same command sequence. Each must pass every bound of the file;
+/// the figures are printed side by side (docs/autopilot.md has them).
 #[test]
 fn autopilot_schedules_compared() {
-    let base = std::fs::read_to_string(root().join("scenarios/autopilot-steps.toml")).unwrap();
+    let base = std::fs::read_to_string(root().join("scenarios/autopilot-compare.toml")).unwrap();
     let line = "schedule = \"interpolate\"                   # law (26)";
     assert!(base.contains(line));
     let dir = tempfile::tempdir().unwrap();
@@ -570,12 +627,23 @@ fn autopilot_schedules_compared() {
         let m = summary(&out)["metrics"].clone();
         let v = |n: &str| m[n]["value"].as_f64().unwrap_or(f64::NAN);
         rows.push(format!(
-            "{schedule:<12} settling {:.3} s  overshoot {:.2} %  steady-state error {:.2} %",
+            "{schedule:<12} settling {:.3} s  overshoot {:.2} %  steady-state error {:.2} %  Q from LMI {}",
             v("settling_s_max"),
             v("overshoot_pct_max"),
-            v("steady_state_err_max")
+            v("steady_state_err_max"),
+            v("q_from_lmi")
         ));
-        assert_eq!(m["stable"]["value"], 1.0, "{schedule}");
+        for name in [
+            "settling_s_max",
+            "overshoot_pct_max",
+            "steady_state_err_max",
+            "stable",
+        ] {
+            assert_eq!(m[name]["pass"], true, "{schedule} {name}: {}", m[name]);
+        }
+        if schedule == "interpolate" {
+            assert_eq!(v("q_from_lmi"), 1.0, "law (26) did not fly the LMI's Q_i");
+        }
     }
     eprintln!("{}", rows.join("\n"));
 }

@@ -15,8 +15,8 @@
 //! with η = r), i.e. the paper's Table 1 criteria.
 //!
 //! The stability-performance covering (Defs. 1–2) is swept on frozen Mach
-//! ([`covering`]). Not computed here yet: the LMI certificate (8)/(24) and
-//! the rate bound (41).
+//! ([`covering`]); the LMI certificate (8)/(24) and the rate bound are in
+//! [`super::autopilot_lmi`].
 
 use std::path::Path;
 
@@ -524,9 +524,7 @@ pub fn tables(
         None => flown_overlaps(&cov),
     };
     let lmi_q = if schedule == Schedule::Interpolate {
-        let cert =
-            super::autopilot_lmi::certify(&model, &params, cfg, &designs, &overlaps, &cov.u)?;
-        cert.ok.then_some(cert.q)
+        super::autopilot_lmi::certified_q(&model, &params, cfg, &designs, &overlaps, &cov.u)?
     } else {
         None
     };
@@ -615,6 +613,13 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
         taus,
         rate_bound_literal
     );
+    // The flights' prescribed Mach rate (autopilot-steps), to compare with the bound.
+    let flown_rate = crate::scenario::load("autopilot-steps")
+        .ok()
+        .and_then(|sc| {
+            crate::graph::parse_table::<MissileParams>(&sc, "emulator", &sc.scenario.emulator).ok()
+        })
+        .and_then(|p| p.airframe.prescribed_mach_rate_per_s);
     std::fs::create_dir_all(out).map_err(|e| BenchError::Io(format!("{}: {e}", out.display())))?;
     let points: Vec<Value> = designs
         .iter()
@@ -691,8 +696,30 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
             "covers_envelope": cov.covers,
         },
         "overlaps_mach": cov.overlaps,
+        "overlaps_flown_mach": overlaps,
+        "lmi_certificate_ok": cert.ok,
+        "lmi": {
+            "objective": "stage 1: min sum g_i s.t. F <= -eps I, P, Q_i >= eps I; stage 2: max rate room r, g_i <= (1 + lmi_level_slack) g_i*",
+            "region": format!("{:?}", cfg.lmi_region),
+            "regions_mach": cert.regions,
+            "grid_points": cert.loops.len(),
+            "eps": cfg.lmi_eps,
+            "feasible": cert.feasible,
+            "status": cert.status,
+            "g": cert.g,
+            "g_first_stage": cert.g_first_stage,
+            "worst_max_eig": cert.worst_max_eig,
+            "margin": -cert.worst_max_eig,
+            "relaxed_t": cert.relaxed_t,
+            "solve_time_s": cert.solve_time_s,
+        },
+        "rate_bound_per_s": rate_bound,
+        "rate_bound_per_overlap_per_s": taus,
+        "rate_bound_paper_literal_per_s": rate_bound_literal,
+        "flown_mach_rate_per_s": flown_rate,
+        "rate_bound_covers_flights": flown_rate.is_some_and(|r| r.abs() < rate_bound),
         "paper_overlaps_mach": [[1.6, 1.8], [2.1, 2.2], [2.7, 2.8]],
-        "not_computed": ["rate_bound_per_s", "lmi_certificate_ok"],
+        "not_computed": [],
     });
     let write = |name: &str, text: String| {
         std::fs::write(out.join(name), text)
@@ -700,6 +727,10 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
     };
     let pretty = |v: &Value| serde_json::to_string_pretty(v).unwrap_or_default();
     write("controller.json", pretty(&controller))?;
+    write(
+        "lmi.json",
+        pretty(&super::autopilot_lmi::to_json(&cert, cfg.lmi_eps)),
+    )?;
     write("summary.json", pretty(&summary))?;
     let mut rep = report(cfg, &designs);
     rep.push_str(&format!(
@@ -715,6 +746,17 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
     rep.push_str(&format!(
         "\nOverlaps U_i ∩ U_(i+1) ∩ [M_i, M_(i+1)]: {:?} (paper's Table 4: [1.6, 1.8], [2.1, 2.2], [2.7, 2.8]); envelope covered: {}.\n",
         cov.overlaps, cov.covers
+    ));
+    rep.push_str(&format!(
+        "\nLMI (8)/(24), common P, regions {:?} (grid step {}, {} frozen-Mach loops), eps {}: {} ({}); \
+         worst largest eigenvalue of the assembled matrices {:.3e} (margin {:.3e}); levels g_i {:?} \
+         (first stage {:?}). lmi_certificate_ok = {}.\n\nScheduling-rate bound (derived from (27)-(30), \
+         see autopilot_lmi.rs): {:.4} Mach/s (per overlap {:?}); the paper's (41) read literally: {:.4}; \
+         the flights prescribe {:?} Mach/s.\n",
+        cert.regions, cfg.lmi_step, cert.loops.len(), cfg.lmi_eps,
+        if cert.feasible { "feasible" } else { "INFEASIBLE" }, cert.status,
+        cert.worst_max_eig, -cert.worst_max_eig, cert.g, cert.g_first_stage, cert.ok,
+        rate_bound, taus, rate_bound_literal, flown_rate
     ));
     write("report.md", rep)?;
     Ok(designs)
@@ -767,9 +809,5 @@ fn report(cfg: &AutopilotDesignConfig, designs: &[PointDesign]) -> String {
             d.step.final_value
         ));
     }
-    s.push_str(
-        "\nNot computed yet: the LMI certificate of eqs. (8)/(24) and the scheduling-rate \
-         bound (41).\n",
-    );
     s
 }

@@ -69,6 +69,8 @@ pub struct LmiCertificate {
     pub q: Vec<DMatrix<f64>>,
     /// g_i.
     pub g: Vec<f64>,
+    /// g_i of the first stage (min Σ g_i).
+    pub g_first_stage: Vec<f64>,
     /// (region, Mach, largest eigenvalue of the assembled (8)), per grid point.
     pub checks: Vec<(usize, f64, f64)>,
     /// max of the largest eigenvalues (< 0: certificate holds).
@@ -86,6 +88,90 @@ pub struct LmiCertificate {
     pub solve_time_s: f64,
     /// Interior-point iterations.
     pub iterations: u32,
+}
+
+/// The Q_i of a certificate that holds (None if it does not), for the run
+/// time. The SDP takes seconds, so the answer is cached in the system's
+/// temporary directory under a hash of everything it depends on (the design
+/// configuration, the plant's parameters, the overlaps): a campaign of many
+/// flights solves it once. A missing or unreadable cache entry is recomputed.
+pub fn certified_q(
+    model: &AirframeModel,
+    params: &MissileParams,
+    cfg: &AutopilotDesignConfig,
+    designs: &[PointDesign],
+    overlaps: &[[f64; 2]],
+    u: &[[f64; 2]],
+) -> Result<Option<Vec<DMatrix<f64>>>, BenchError> {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    format!(
+        "{cfg:?}|{params:?}|{overlaps:?}|{u:?}|{}",
+        env!("CARGO_PKG_VERSION")
+    )
+    .hash(&mut h);
+    let path =
+        std::env::temp_dir().join(format!("hilbench-autopilot-lmi-{:016x}.json", h.finish()));
+    let n = controllers::autopilot::NS;
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        if let Ok(v) = serde_json::from_str::<Option<Vec<Vec<f64>>>>(&text) {
+            if v.as_ref()
+                .is_none_or(|q| q.len() == designs.len() && q.iter().all(|x| x.len() == n * n))
+            {
+                return Ok(v.map(|q| {
+                    q.iter()
+                        .map(|x| DMatrix::from_column_slice(n, n, x))
+                        .collect()
+                }));
+            }
+        }
+    }
+    let cert = certify(model, params, cfg, designs, overlaps, u)?;
+    let q = cert.ok.then_some(cert.q);
+    let flat: Option<Vec<Vec<f64>>> = q
+        .as_ref()
+        .map(|q| q.iter().map(|x| x.as_slice().to_vec()).collect());
+    // Best effort: a failed write only costs the next run the solve.
+    let _ = serde_json::to_string(&flat).map(|t| std::fs::write(&path, t));
+    Ok(q)
+}
+
+/// The certificate as JSON (DIR/lmi.json): every loop's matrices, the
+/// solver's P, Q_i, g_i and the Rust eigenvalue check, for the independent
+/// re-check in tests/python/autopilot_lmi_check.py.
+pub fn to_json(cert: &LmiCertificate, eps: f64) -> serde_json::Value {
+    use serde_json::json;
+    let m = |x: &DMatrix<f64>| {
+        (0..x.nrows())
+            .map(|i| (0..x.ncols()).map(|j| x[(i, j)]).collect::<Vec<f64>>())
+            .collect::<Vec<_>>()
+    };
+    let loops: Vec<serde_json::Value> = cert
+        .loops
+        .iter()
+        .zip(&cert.checks)
+        .map(|((i, rho, l), c)| {
+            json!({
+                "region": i, "mach": rho,
+                "a": m(&l.a), "b_u": m(&l.b_u), "b_w": m(&l.b_w), "c_y": m(&l.c_y),
+                "d_y": m(&l.d_y), "c_z": m(&l.c_z), "d_z": m(&l.d_z), "d_uz": m(&l.d_uz),
+                "k": m(&l.k), "l": m(&l.l), "max_eig": c.2,
+            })
+        })
+        .collect();
+    json!({
+        "eps": eps,
+        "feasible": cert.feasible,
+        "status": cert.status,
+        "regions_mach": cert.regions,
+        "p": m(&cert.p),
+        "q": cert.q.iter().map(m).collect::<Vec<_>>(),
+        "g": cert.g,
+        "g_first_stage": cert.g_first_stage,
+        "worst_max_eig": cert.worst_max_eig,
+        "lmi_certificate_ok": cert.ok,
+        "loops": loops,
+    })
 }
 
 /// Mach intervals per region.
@@ -217,6 +303,7 @@ pub fn certify(
         status,
         p: sol.p,
         q: sol.q,
+        g_first_stage: sol.g_first_stage,
         g: sol.g,
         checks,
         worst_max_eig: worst,

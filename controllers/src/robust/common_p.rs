@@ -90,6 +90,9 @@ pub struct CommonPSolution {
     pub q: Vec<DMatrix<f64>>,
     /// Levels g_1 … g_q.
     pub g: Vec<f64>,
+    /// The first stage's levels (min Σ g_i) of [`Objective::RateMargin`]
+    /// (= `g` for the other objectives).
+    pub g_first_stage: Vec<f64>,
     /// t of [`Objective::MaxEigenvalue`], r of [`Objective::RateMargin`]
     /// (NaN for `SumOfLevels`).
     pub t: f64,
@@ -208,6 +211,7 @@ pub fn solve_common_p(
                 Some((&g_cap, rate_weight, dq)),
             ) {
                 Ok(mut second) => {
+                    second.g_first_stage = first.g.clone();
                     second.status = format!("{} / rate stage {}", first.status, second.status);
                     second.iterations += first.iterations;
                     second.solve_time_s += first.solve_time_s;
@@ -414,6 +418,7 @@ fn solve_scaled(
             .map(|i| unpack(n, &x[q_var(i, 0)..q_var(i, 0) + nt]))
             .collect(),
         g: (0..regions).map(|i| x[g_var(i)]).collect(),
+        g_first_stage: (0..regions).map(|i| x[g_var(i)]).collect(),
         t: if relaxed || rate.is_some() {
             x[t_var]
         } else {
