@@ -6,5 +6,6 @@
 //! - [`mivida`]: the MIVIDA data-driven LPV controller (issue 4), report in [`mivida_report`].
 
 pub mod autopilot;
+pub mod autopilot_lmi;
 pub mod mivida;
 pub mod mivida_report;
