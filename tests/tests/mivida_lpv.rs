@@ -7,8 +7,7 @@
 //!   stays stable, and writes its report. The controller comes from
 //!   `HILBENCH_MIVIDA_CONTROLLER` when set, else from the design itself
 //!   (`bench identify mivida-fixed --true-frf` then `bench design mivida` at a
-//!   small order); where this binary has no `bench design mivida` yet, the
-//!   test says so and checks nothing more.
+//!   small order, certified).
 
 mod common;
 use common::*;
@@ -112,11 +111,11 @@ fn bad_controller_file_is_refused_naming_file_and_field() {
     );
 }
 
-/// A designed controller: the env var's, or one designed now (None: no design command).
-fn designed_controller(dir: &Path) -> Option<PathBuf> {
+/// A designed controller: the env var's, or one designed now.
+fn designed_controller(dir: &Path) -> PathBuf {
     if let Ok(p) = std::env::var("HILBENCH_MIVIDA_CONTROLLER") {
         eprintln!("controller from HILBENCH_MIVIDA_CONTROLLER={p}");
-        return Some(PathBuf::from(p));
+        return PathBuf::from(p);
     }
     let frf = dir.join("frf");
     let o = bench(&[
@@ -159,27 +158,15 @@ fn designed_controller(dir: &Path) -> Option<PathBuf> {
     let a: Vec<&str> = args.iter().map(String::as_str).collect();
     let t0 = std::time::Instant::now();
     let o = bench(&a);
-    let err = String::from_utf8_lossy(&o.stderr);
-    if !o.status.success()
-        && (err.contains("unknown design") || err.contains("unexpected argument '--frf'"))
-    {
-        return None;
-    }
     assert!(o.status.success(), "bench design mivida: {}", text(&o));
     eprintln!("designed in {:.1} s", t0.elapsed().as_secs_f64());
-    Some(dir.join("design").join("controller.json"))
+    dir.join("design").join("controller.json")
 }
 
 #[test]
 fn fixed_60hz_closed_loop_attenuates_20db_on_every_axis() {
     let d = tempfile::tempdir().unwrap();
-    let Some(ctrl) = designed_controller(d.path()) else {
-        eprintln!(
-            "SKIPPED: this bench has no `bench design mivida` and HILBENCH_MIVIDA_CONTROLLER is not set \
-             (the closed-loop check runs once the design command is merged)"
-        );
-        return;
-    };
+    let ctrl = designed_controller(d.path());
     let out = d.path().join("run");
     let o = bench(&[
         "run",
