@@ -4,6 +4,7 @@
 # peers), short fuzz runs of every parser, and the kernel-vcan test inside a qemu guest.
 # Installs what it needs first (scripts/setup.sh). Takes ~15-25 min on 2 cores.
 set -euo pipefail
+export OPENBLAS_NUM_THREADS=1  # clarabel's small SDP cones: BLAS threads only contend
 cd "$(dirname "$0")/.."
 t0=$(date +%s)
 step() { echo; echo "=== $* ($(( $(date +%s) - t0 )) s)"; }
