@@ -28,7 +28,7 @@ FUZZ_RUNS="${FUZZ_RUNS:-}"
 FUZZ_TIMEOUT="${FUZZ_TIMEOUT:-10}"
 FUZZ_RSS_MB="${FUZZ_RSS_MB:-2048}"
 OUT="${OUT:-out/fuzz}"
-ALL_TARGETS=(frame_decode udp_wire dbc scenario candump mcap_read frf)
+ALL_TARGETS=(frame_decode udp_wire dbc scenario candump mcap_read frf controller_file)
 TARGETS=("$@"); (( ${#TARGETS[@]} )) || TARGETS=("${ALL_TARGETS[@]}")
 
 die() { echo "fuzz-short: FAILED: $*" >&2; exit 2; }
