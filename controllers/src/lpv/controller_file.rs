@@ -369,10 +369,20 @@ impl LpvControllerFile {
         for i in m..n * m {
             c[(i, i - m)] = 1.0;
         }
-        c.complex_eigenvalues()
-            .iter()
-            .map(|l| l.norm())
-            .fold(0.0, f64::max)
+        if self.y[1..].iter().flatten().flatten().all(|v| *v == 0.0) {
+            return 0.0; // Y = I: K is a pure FIR, every pole at z = 0
+        }
+        // An iteration cap: nalgebra's `complex_eigenvalues` iterates without one and
+        // never returned on a companion matrix of zeros (found by the fuzz target).
+        // Not converged → +∞: treated as unstable, the safe reading.
+        match nalgebra::linalg::Schur::try_new(c, f64::EPSILON, 1000 * n * m) {
+            Some(schur) => schur
+                .complex_eigenvalues()
+                .iter()
+                .map(|l| l.norm())
+                .fold(0.0, f64::max),
+            None => f64::INFINITY,
+        }
     }
 
     /// The file as JSON text (schema `hilbench.mivida_lpv.v1`), e.g. for tests
@@ -400,6 +410,43 @@ impl LpvControllerFile {
 
 #[cfg(test)]
 mod tests {
+
+    /// Poles of K from Y alone: Y = I (FIR) has them all at 0 (this once hung the
+    /// eigenvalue iteration), Y(z) = I − 0.5 z⁻¹ I at 0.5; no input hangs.
+    #[test]
+    fn k_spectral_radius_of_known_denominators() {
+        let eye = |v: f64| vec![vec![v, 0.0, 0.0], vec![0.0, v, 0.0], vec![0.0, 0.0, v]];
+        let mut f = LpvControllerFile::parse(
+            &LpvControllerFile::parse(
+                &serde_json::json!({
+                    "schema": "hilbench.mivida_lpv.v1", "ts_s": 0.001,
+                    "inputs": ["accel_x_mps2", "accel_y_mps2", "accel_z_mps2"],
+                    "outputs": ["force_x_n", "force_y_n", "force_z_n"],
+                    "order": 1, "x": [eye(0.1), eye(0.0)], "y": [eye(1.0), eye(0.0)],
+                    "beta": 0.997, "rho_bar_hz": 60.0, "n_position": "output",
+                    "rho_interval_hz": [50.0, 70.0], "rate_bound_hz": 1.0,
+                    "force_limit_n": 2.0, "design": {}
+                })
+                .to_string(),
+                "t.json",
+            )
+            .unwrap()
+            .to_json(),
+            "t.json",
+        )
+        .unwrap();
+        assert_eq!(f.k_spectral_radius(), 0.0);
+        f.y[1] = [[-0.5, 0.0, 0.0], [0.0, -0.5, 0.0], [0.0, 0.0, -0.5]]
+            .iter()
+            .map(|r| r.to_vec())
+            .collect();
+        assert!(
+            (f.k_spectral_radius() - 0.5).abs() < 1e-12,
+            "{}",
+            f.k_spectral_radius()
+        );
+    }
+
     use super::*;
 
     fn good() -> serde_json::Value {
