@@ -30,9 +30,10 @@ step() {
     [ "$rc" -le 1 ] || { echo "main job: $name failed (exit $rc)" >&2; exit 2; }
     [ "$rc" -le "$worst" ] || worst=$rc
 }
-step identify "$B" identify mivida --sim-time --amplitude 2.5 --split-band 10:40:0.03 --periods 40 \
+step identify "$B" identify mivida --sim-time --amplitude 2.5 --split-band 10:40:0.03 --periods 320 \
     --quiet --out "$OUT/identify"
-# The raw record of the identification is ≈ 0.7 GB; the FRF, its plots and summary stay.
+# 320 periods: the length at which the literal 1 % rule holds (docs/identification.md;
+# ≈ 90 s in virtual time). Its raw record is ≈ 5.5 GB: deleted; the FRF, plots and summary stay.
 rm -f "$OUT"/identify/run.mcap "$OUT"/identify/experiments/*/run.mcap
 step design "$B" design mivida --frf "$OUT/identify/frf.json" --out "$OUT/design"
 C="$OUT/design/controller.json"
