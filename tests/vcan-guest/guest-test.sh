@@ -35,6 +35,10 @@ VCAN="${VCAN:-vcan0}"
 NS_CTRL="${NS_CTRL:-ctrl}"
 NS_EMU="${NS_EMU:-emu}"
 BENCH="${BENCH:-$SHARE/bench}"
+# Run the bench from the guest's RAM, not the 9p share: with OpenBLAS's kernels linked
+# in, its text is 37 MB, and mlockall faulted all of it in over 9p under TCG at each
+# start (≈ 9 s: the emulators' run was over before the controller's first cycle).
+if [ -f "$BENCH" ] && cp "$BENCH" /tmp/bench 2>/dev/null; then BENCH=/tmp/bench; fi
 OUT="$SHARE/out"
 
 # iproute2's ip, by full path: busybox ash runs its own `ip` applet (no vxcan,

@@ -80,7 +80,8 @@ fi
 if file -L "$BIN" | grep -q 'dynamically linked'; then
     log "warning: $BIN is dynamically linked; it will not run in the guest"
 fi
-cp "$BIN" "$SHARE/bench"
+# Stripped (no debug info): the guest copies it into its RAM before the runs.
+strip -o "$SHARE/bench" "$BIN" 2>/dev/null || cp "$BIN" "$SHARE/bench"
 TIMES+=("static bench build: $(since "$t") s")
 
 # ------------------------------------------------------------------ reference
