@@ -355,8 +355,20 @@ def main(argv=None) -> int:
                     gaps += 1
                     if first is None:
                         first = f"frame {i}: {ctr[i - 1]} -> {ctr[i]}"
-            rep.add(f"E2E {name} (0x{can_id:03X})", gaps == 0,
-                    f"{len(ctr)} frames, {gaps} counter gaps" + (f", first at {first}" if first else ""))
+            detail = f"{len(ctr)} frames, {gaps} counter gaps" + (f", first at {first}" if first else "")
+            ok = gaps == 0
+            ctrl_s, emu_s = summaries.get("ctrl") or {}, summaries.get("emu") or {}
+            if gaps and ctrl_s and not comparable(ctrl_s):
+                # A starved TCG guest drops frames inside the kernel (the vxcan peer's
+                # backlog), after the sender's send() succeeded: neither side can
+                # prevent it. What the bench owes then is detection: the receivers'
+                # E2E counters must have counted losses.
+                counted = int((ctrl_s.get("frames") or {}).get("lost") or 0) + \
+                    int((emu_s.get("emulator") or {}).get("counter_errors") or 0)
+                ok = counted > 0
+                detail += (f"; lost on the wire with {ctrl_s.get('missed_cycles')} of {ctrl_s.get('cycles')} "
+                           f"cycles late (TCG): gated on detection, {counted} losses counted by the receivers")
+            rep.add(f"E2E {name} (0x{can_id:03X})", ok, detail)
         if checked == 0:
             rep.add("E2E counters", False, "no E2E-protected message in the capture")
 
