@@ -160,21 +160,22 @@ impl KernelCan {
     /// (EAFNOSUPPORT), [`BusError::NoInterface`] when `iface` does not exist
     /// (ENODEV), [`BusError::Io`] naming the failing step otherwise.
     pub fn open(iface: &str, config: KernelCanConfig) -> Result<Self, BusError> {
-        let name = format!(
+        let name: BusName = format!(
             "{}:{iface}",
             if config.fd {
                 "socketcan-fd"
             } else {
                 "socketcan"
             }
-        );
+        )
+        .into();
         if let Err(e) = probe_af_can() {
             return Err(match e.raw_os_error() {
                 Some(libc::EAFNOSUPPORT) | Some(libc::EPROTONOSUPPORT) => BusError::NoKernelCan {
                     iface: iface.to_string(),
                 },
                 _ => BusError::Io {
-                    bus: name.as_str().into(),
+                    bus: name.clone(),
                     context: "socket(AF_CAN, SOCK_RAW, CAN_RAW)",
                     source: e,
                 },
@@ -186,7 +187,7 @@ impl KernelCan {
                 source: e,
             },
             _ => BusError::Io {
-                bus: name.as_str().into(),
+                bus: name.clone(),
                 context: "open and bind CAN_RAW socket",
                 source: e,
             },
@@ -199,7 +200,7 @@ impl KernelCan {
         let io = |context: &'static str| {
             let name = name.clone();
             move |source: std::io::Error| BusError::Io {
-                bus: name.as_str().into(),
+                bus: name.clone(),
                 context,
                 source,
             }
@@ -229,7 +230,7 @@ impl KernelCan {
         Ok(KernelCan {
             sock,
             iface: iface.to_string(),
-            name: name.into(),
+            name,
             fd_enabled: config.fd,
         })
     }

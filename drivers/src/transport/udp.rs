@@ -152,21 +152,22 @@ impl UdpBus {
     /// Errors: [`BusError::NoInterface`] if `config.interface` does not exist,
     /// [`BusError::Io`] naming the failing step otherwise (socket, bind, join…).
     pub fn open(config: UdpConfig) -> Result<Self, BusError> {
-        let name = match config.group {
+        let name: BusName = match config.group {
             IpAddr::V4(g) => format!("udp:{g}:{}", config.port),
             IpAddr::V6(g) => format!("udp:[{g}]:{}", config.port),
-        };
+        }
+        .into();
         let io = |context: &'static str| {
             let name = name.clone();
             move |source: std::io::Error| BusError::Io {
-                bus: name.as_str().into(),
+                bus: name.clone(),
                 context,
                 source,
             }
         };
         if !config.group.is_multicast() {
             return Err(BusError::Io {
-                bus: name.as_str().into(),
+                bus: name.clone(),
                 context: "group address",
                 source: std::io::Error::new(
                     std::io::ErrorKind::InvalidInput,
@@ -302,7 +303,7 @@ impl UdpBus {
             tx,
             own,
             local_addrs,
-            name: name.into(),
+            name,
             rx_buf: Box::new([0u8; RX_BUFFER_LEN]),
             tx_buf: [0u8; wire::MAX_ENCODED_LEN],
         })
