@@ -139,6 +139,20 @@ def read_mcap_frames(path: Path):
     return frames, topics, truncated
 
 
+def softnet_drops(out: Path):
+    """Frames the kernel dropped from its per-CPU backlog during the run: the
+    2nd (hex) column of /proc/net/softnet_stat, after minus before; None when
+    the guest did not save both."""
+    try:
+        rows = [[[int(x, 16) for x in line.split()] for line in (out / f"softnet-{w}.txt").read_text().splitlines()
+                 if line.strip()] for w in ("before", "after")]
+    except (OSError, ValueError):
+        return None
+    if len(rows[0]) != len(rows[1]) or not rows[0]:
+        return None
+    return sum(a[1] - b[1] for a, b in zip(rows[1], rows[0]))
+
+
 def pct(values, q):
     if not values:
         return float("nan")
@@ -327,7 +341,23 @@ def main(argv=None) -> int:
             first_cd = next((fmt_key(k) + f" at {t}" for t, k in inside if k in only_cd), None)
             first_mc = next((fmt_key(f[2]) + f" ({f[1]}) at {f[0]}" for f in mc if f[2] in only_mc), None)
             detail += f"; first only-in-candump: {first_cd}; first only-in-mcap: {first_mc}"
-        rep.add("frames: candump == mcap", not only_cd and not only_mc, detail)
+        ok = not only_cd and not only_mc
+        drops = softnet_drops(out)
+        ctrl_s = summaries.get("ctrl") or {}
+        if not only_cd and only_mc and ctrl_s and not comparable(ctrl_s):
+            # Frames the controller sent (write() succeeded, so the record holds
+            # them as tx) that never reached candump: in a starved TCG guest the
+            # kernel drops them from its backlog queue (netif_rx), where the
+            # echo to candump and the delivery to the vxcan peer both pass.
+            # Gated on the kernel having counted at least that many drops.
+            n_tx = sum(n for k, n in only_mc.items()
+                       if any(f[1] == "tx" and f[2] == k for f in mc))
+            all_tx = n_tx == sum(only_mc.values())
+            ok = all_tx and drops is not None and drops >= n_tx
+            detail += (f"; {n_tx} of them tx, kernel backlog drops during the run: {drops} "
+                       f"({ctrl_s.get('missed_cycles')} of {ctrl_s.get('cycles')} cycles late, TCG): "
+                       "gated on the kernel having counted the drops")
+        rep.add("frames: candump == mcap", ok, detail)
         # Per-ID order (informational): the same frames in the same order per ID.
         seq_cd = collections.defaultdict(list)
         for t, k in inside:

@@ -199,6 +199,9 @@ run_split() {
     $RT "$IP" netns exec "$NS_CTRL" candump -r 33554432 -L vxcan0 > "$CAPTURE" &
     CANDUMP_PID=$!
     sleep 0.3
+    # The kernel's per-CPU backlog drop counters (softnet_stat, 2nd column):
+    # a starved guest drops frames there after the sender's write() succeeded.
+    cat /proc/net/softnet_stat > "$dir/softnet-before.txt" 2>/dev/null
     step "$sc: starting controller in $NS_CTRL (duration $D s)"
     timeout $((D + 60)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$sc" --bus vxcan0 --side controller \
         --duration "$D" --out "$dir/ctrl" > "$dir/ctrl.stdout" 2>&1
@@ -206,9 +209,19 @@ run_split() {
     step "$sc: controller exited $(cat "$dir/ctrl.exit")"
     wait "$EMU_PID"
     step "$sc: emulators exited $(cat "$dir/emu.exit" 2>/dev/null || echo '?')"
-    sleep 0.3
+    # candump (FIFO 70) gets no CPU while a late controller (FIFO 80) catches up:
+    # its frames wait in the 32 MB socket queue, and under TCG writing them out
+    # takes seconds. SIGINT ends candump at once, dropping what is still queued
+    # (measured: a robot run's capture ended 2.4 s into 10 s of frames), so wait
+    # until the capture stops growing (1 s unchanged, at most 120 s).
+    i=0; last=-1; size="$(wc -c < "$CAPTURE")"
+    while [ "$size" != "$last" ] && [ "$i" -lt 120 ]; do
+        last="$size"; sleep 1; i=$((i + 1)); size="$(wc -c < "$CAPTURE")"
+    done
+    step "$sc: candump drained its queue ($i s)"
     stop_int "$CANDUMP_PID"; CANDUMP_PID=""
     cp "$CAPTURE" "$dir/candump.log" && rm -f "$CAPTURE"
+    cat /proc/net/softnet_stat > "$dir/softnet-after.txt" 2>/dev/null
     sync
     step "$sc: candump stopped: $(wc -l < "$dir/candump.log") frames captured"
     for s in ctrl emu; do

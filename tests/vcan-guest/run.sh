@@ -89,13 +89,12 @@ TIMES+=("static bench build: $(since "$t") s")
 # time as its reference) and the identification run. Not autopilot-steps:
 # its airframe and servo physics take ≈ 1 ms of host CPU per 1 ms cycle and
 # its start-up design ≈ 0.25 s, which under TCG did not reach the first
-# cycle within 65 s (measured 2026-12-14). Not robot-state-feedback by
-# default (HILBENCH_VCAN_SCENARIOS="fin-servo robot-state-feedback" runs it):
-# with 60 % of its cycles late under TCG the controller's CAN socket queue
-# overflowed (1335 of 31941 frames candump saw were not in its record) and
-# the emulator skipped E2E counters on send: the socket's SO_RCVBUF and the
-# emulator's refused sends are the open items (issue 7).
-SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo}"
+# cycle within 65 s (measured 2026-12-14). robot-state-feedback runs with
+# 70-90 % of its cycles late under TCG: its control metrics are printed, not
+# gated (comparability gate), and the frames the starved guest's kernel drops
+# from its backlog after write() succeeded are gated on the kernel's own
+# softnet drop count and on the receivers' E2E loss counts (check_vcan_run.py).
+SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo robot-state-feedback}"
 IDENTIFY_ARGS="--sim-time --amplitude 2.5 --band-gain 10:40:0.1 --periods 8 --transient 2"
 t=$(now)
 for sc in $SCENARIOS; do
