@@ -274,6 +274,7 @@ def main(argv=None) -> int:
     cd_path = out / "candump.log"
     mc_path = out / "ctrl" / "run.mcap"
     cd, mc = [], []
+    kernel_missing = None  # tx frames the kernel dropped (frames gate), if accepted there
     if not cd_path.exists():
         rep.add("candump.log", False, "missing")
     else:
@@ -358,6 +359,8 @@ def main(argv=None) -> int:
                        f"({ctrl_s.get('missed_cycles')} of {ctrl_s.get('cycles')} cycles late, TCG): "
                        "gated on the kernel having counted the drops")
         rep.add("frames: candump == mcap", ok, detail)
+        if ok and only_mc:
+            kernel_missing = sum(only_mc.values())
         # Per-ID order (informational): the same frames in the same order per ID.
         seq_cd = collections.defaultdict(list)
         for t, k in inside:
@@ -393,11 +396,18 @@ def main(argv=None) -> int:
                 # backlog), after the sender's send() succeeded: neither side can
                 # prevent it. What the bench owes then is detection: the receivers'
                 # E2E counters must have counted losses.
+                # candump's copy of a transmitted frame (the echo) and the peer's
+                # copy pass the kernel's backlog separately: a gap at candump with
+                # nothing counted by the receivers is the echo's loss, accepted
+                # when the kernel counted at least the frames missing at candump.
                 counted = int((ctrl_s.get("frames") or {}).get("lost") or 0) + \
                     int((emu_s.get("emulator") or {}).get("counter_errors") or 0)
-                ok = counted > 0
-                detail += (f"; lost on the wire with {ctrl_s.get('missed_cycles')} of {ctrl_s.get('cycles')} "
-                           f"cycles late (TCG): gated on detection, {counted} losses counted by the receivers")
+                drops = softnet_drops(out)
+                ok = counted > 0 or (kernel_missing is not None and drops is not None
+                                     and drops >= kernel_missing > 0)
+                detail += (f"; lost in the kernel with {ctrl_s.get('missed_cycles')} of {ctrl_s.get('cycles')} "
+                           f"cycles late (TCG): gated on detection, {counted} losses counted by the receivers, "
+                           f"{drops} backlog drops counted by the kernel")
             rep.add(f"E2E {name} (0x{can_id:03X})", ok, detail)
         if checked == 0:
             rep.add("E2E counters", False, "no E2E-protected message in the capture")
@@ -430,7 +440,9 @@ def main(argv=None) -> int:
                 rep.add(f"metric {name}", None, "not computed in this run's length, on either bus")
                 continue
             if x is None or r is None:
-                rep.add(f"metric {name}", False, f"vcan {x}  sim {r}: missing value")
+                rep.add(f"metric {name}", False if comparable(ctrl) else None,
+                        f"vcan {x}  sim {r}: missing value"
+                        + ("" if comparable(ctrl) else " (loop not at rate: not gated)"))
                 continue
             lim = max(rel * abs(r), absf)
             compared += 1
