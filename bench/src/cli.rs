@@ -291,9 +291,13 @@ fn real_main() -> Result<i32> {
                 seed,
                 stop_on_alarm: None,
             };
-            let lpv = crate::scenario::load(&opts.scenario)
-                .map(|sc| sc.scenario.controller.kind == "mivida_lpv")
-                .unwrap_or(false);
+            let loaded = crate::scenario::load(&opts.scenario).ok();
+            let lpv = loaded
+                .as_ref()
+                .is_some_and(|sc| sc.scenario.controller.kind == "mivida_lpv");
+            let robot = loaded
+                .as_ref()
+                .filter(|sc| crate::robot_report::applies(sc));
             let summary = if lpv || controller.is_some() || rho_hz.is_some() {
                 rt.block_on(crate::lpv_experiment::run(
                     crate::lpv_experiment::LpvRunOptions {
@@ -303,6 +307,17 @@ fn real_main() -> Result<i32> {
                         rho_hz,
                     },
                 ))?
+            } else if let Some(sc) = robot {
+                // The robot's report replays the run's per-cycle samples.
+                let out_dir = opts.out.clone();
+                let (summary, samples, names, _) =
+                    rt.block_on(crate::run::run_with_samples_faulted(opts, None, fo))?;
+                if let Some(p) =
+                    crate::robot_report::write(sc, &summary, &samples, &names, &out_dir)?
+                {
+                    println!("report: {}", p.display());
+                }
+                summary
             } else {
                 rt.block_on(crate::run::run_faulted(opts, fo))?
             };

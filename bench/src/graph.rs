@@ -242,6 +242,18 @@ pub fn mivida_pma_config(sc: &LoadedScenario) -> Result<MividaPmaConfig, BenchEr
     Ok(cfg)
 }
 
+/// The robot tracking law of a `robot_tracking` scenario (also rebuilt by
+/// its report, which replays the recorded run through it).
+pub fn robot_tracking(
+    sc: &LoadedScenario,
+) -> Result<controllers::robot::controller::RobotTrackingController, BenchError> {
+    let mut p: controllers::robot::controller::RobotTrackingParams =
+        parse_table(sc, "controller.params", &sc.scenario.controller.params)?;
+    p.cycle_s = 1.0 / sc.scenario.cycle_hz;
+    controllers::robot::controller::RobotTrackingController::new(&p)
+        .map_err(|e| BenchError::Scenario(format!("{}: [controller.params]: {e}", sc.origin)))
+}
+
 /// The scenario's controller.
 pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError> {
     match sc.scenario.controller.kind.as_str() {
@@ -257,15 +269,7 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
             })?;
             Ok(Box::new(c))
         }
-        "robot_tracking" => {
-            let mut p: controllers::robot::controller::RobotTrackingParams =
-                parse_table(sc, "controller.params", &sc.scenario.controller.params)?;
-            p.cycle_s = 1.0 / sc.scenario.cycle_hz;
-            let c = controllers::robot::controller::RobotTrackingController::new(&p).map_err(|e| {
-                BenchError::Scenario(format!("{}: [controller.params]: {e}", sc.origin))
-            })?;
-            Ok(Box::new(c))
-        }
+        "robot_tracking" => robot_tracking(sc).map(|c| Box::new(c) as Box<dyn Controller>),
         "robot_regulation" => {
             let p: controllers::robot::regulation_controller::RobotRegulationParams =
                 parse_table(sc, "controller.params", &sc.scenario.controller.params)?;

@@ -22,12 +22,14 @@ pub mod lpv_experiment;
 pub mod lpv_report;
 pub mod metrics;
 pub mod recorder;
+pub mod robot_report;
 pub mod rt;
 pub mod run;
 pub mod runner;
 pub mod scenario;
 pub mod stats;
 pub mod summary;
+pub mod svg_plot;
 
 use thiserror::Error;
 

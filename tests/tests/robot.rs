@@ -47,6 +47,35 @@ fn run_bus(dir: &Path, text: &str) -> serde_json::Value {
     summary(&out)
 }
 
+/// The run's report.html (bench/src/robot_report.rs): every figure of the
+/// paper's Fig. 1 (and Fig. 2d with an observer), and the replay of the
+/// recorded run through a fresh law reproduces the recorded commands exactly.
+fn check_report(dir: &Path, observer: bool) {
+    let path = dir.join("out").join("report.html");
+    let h = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    for needle in [
+        "(Fig. 1a)",
+        "(Fig. 1b)",
+        "(Fig. 1c)",
+        "(Fig. 1d)",
+        "Optimality residue",
+        "Cartesian phase portrait",
+    ] {
+        assert!(h.contains(needle), "{}: no {needle}", path.display());
+    }
+    assert_eq!(h.contains("Observer (Fig. 2d)"), observer);
+    assert!(
+        h.contains("its commands agree with the recorded ones to 0.000e0 rad/s"),
+        "the replay differs from the run: {}",
+        h.split("Replay</h2>")
+            .nth(1)
+            .unwrap_or("")
+            .chars()
+            .take(300)
+            .collect::<String>()
+    );
+}
+
 fn text_of(o: &std::process::Output) -> String {
     format!(
         "{}{}",
@@ -106,6 +135,7 @@ fn state_feedback_over_the_bus_matches_the_kinematic_simulation() {
     assert_ne!(sub_text, text);
     let sub = run_bus(&d.path().join("sub"), &sub_text);
     assert_eq!(near["pass"], true, "{}", near["metrics"]);
+    check_report(&d.path().join("near"), false);
 
     let bus_near = (
         metric(&near, "residue_near_optimal"),
@@ -202,6 +232,7 @@ fn output_feedback_over_the_bus_matches_the_kinematic_simulation() {
     assert_ne!(sub_text, text);
     let sub = run_bus(&d.path().join("sub"), &sub_text);
     assert_eq!(near["pass"], true, "{}", near["metrics"]);
+    check_report(&d.path().join("near"), true);
     let bn = (
         metric(&near, "residue_near_optimal"),
         metric(&near, "cost_near_optimal"),

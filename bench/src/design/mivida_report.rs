@@ -7,106 +7,11 @@ use super::mivida::{sens_sigma, ExactPlant, MividaDesign, MividaDesignConfig};
 use crate::BenchError;
 use controllers::lpv::{lmis, DesignData, Multiplier, Notch};
 
-type Series = (String, Vec<(f64, f64)>);
+use crate::svg_plot::Series;
 
-#[cfg(feature = "plots")]
 fn plot(title: &str, xlabel: &str, ylabel: &str, logx: bool, series: &[Series]) -> String {
-    use plotters::prelude::*;
-    let mut svg = String::new();
-    let pts = series
-        .iter()
-        .flat_map(|s| s.1.iter())
-        .filter(|p| p.0.is_finite() && p.1.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for p in pts {
-        x0 = x0.min(p.0);
-        x1 = x1.max(p.0);
-        y0 = y0.min(p.1);
-        y1 = y1.max(p.1);
-    }
-    if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
-        return String::from("<p>(no data)</p>");
-    }
-    if y0.partial_cmp(&y1) != Some(std::cmp::Ordering::Less) {
-        y0 -= 1.0;
-        y1 += 1.0;
-    }
-    let pad = 0.05 * (y1 - y0);
-    let colors = [
-        BLUE,
-        RED,
-        RGBColor(0, 140, 0),
-        MAGENTA,
-        RGBColor(230, 140, 0),
-        CYAN,
-        BLACK,
-        RGBColor(120, 120, 120),
-    ];
-    let r: Result<(), String> = (|| {
-        let root = SVGBackend::with_string(&mut svg, (900, 420)).into_drawing_area();
-        fn e<E: std::fmt::Debug>(x: E) -> String {
-            format!("{x:?}")
-        }
-        root.fill(&WHITE).map_err(e)?;
-        macro_rules! body {
-            ($chart:expr) => {{
-                let mut chart = $chart;
-                chart
-                    .configure_mesh()
-                    .x_desc(xlabel)
-                    .y_desc(ylabel)
-                    .draw()
-                    .map_err(e)?;
-                for (i, (name, s)) in series.iter().enumerate() {
-                    let c = colors[i % colors.len()];
-                    chart
-                        .draw_series(LineSeries::new(
-                            s.iter().copied().filter(|p| p.1.is_finite()),
-                            c.stroke_width(2),
-                        ))
-                        .map_err(e)?
-                        .label(name.clone())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
-                }
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .draw()
-                    .map_err(e)?;
-            }};
-        }
-        let mut b = ChartBuilder::on(&root);
-        b.caption(title, ("sans-serif", 18))
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(60);
-        if logx {
-            body!(b
-                .build_cartesian_2d((x0.max(1e-3)..x1).log_scale(), (y0 - pad)..(y1 + pad))
-                .map_err(e)?);
-        } else {
-            body!(b
-                .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
-                .map_err(e)?);
-        }
-        root.present().map_err(e)?;
-        Ok(())
-    })();
-    match r {
-        Ok(()) => svg,
-        Err(m) => format!("<p>(plot failed: {m})</p>"),
-    }
-}
-
-#[cfg(not(feature = "plots"))]
-fn plot(title: &str, _x: &str, _y: &str, _logx: bool, _s: &[Series]) -> String {
-    format!("<p>({title}: this bench was built without the `plots` feature)</p>")
+    let axes = crate::svg_plot::Axes { logx, logy: false };
+    crate::svg_plot::lines(title, xlabel, ylabel, axes, series)
 }
 
 fn db(x: f64) -> f64 {

@@ -281,6 +281,17 @@ impl RobotTrackingController {
     pub fn law(&self) -> &TrackingLaw {
         &self.law
     }
+
+    /// The other variant, flown beside on a kinematic shadow of the robot
+    /// (`shadow = true`), for the paper's near- vs sub-optimal comparison.
+    pub fn shadow_law(&self) -> Option<&TrackingLaw> {
+        self.shadow.as_ref().map(|s| &s.law)
+    }
+
+    /// The shadow's simulated pose (x_c m, y_c m, θ_c rad, φ_c rad).
+    pub fn shadow_pose(&self) -> Option<[f64; 4]> {
+        self.shadow.as_ref().and_then(|s| s.pose)
+    }
 }
 
 impl Controller for RobotTrackingController {
