@@ -102,8 +102,13 @@ pub struct CaseResult {
     pub safe_state_reached: Option<bool>,
     /// Alarm and watchdog cleared after the window; null where none was raised.
     pub recovered: Option<bool>,
-    /// Sensor alarms raised (transitions).
+    /// Sensor alarms raised (transitions) from the first injection to
+    /// [`ALARM_SLACK_NS`] after the last fault record: the fault's own.
     pub alarm_events: u64,
+    /// Alarms raised outside that span (before the fault, or well after it
+    /// ended): not this fault's doing — on the wall-clock buses a host stall;
+    /// the fault-free baseline fails on any alarm, so they fail the campaign there.
+    pub alarms_outside_fault: u64,
     /// Cycles that overran their deadline.
     pub missed_cycles: u64,
     /// Frames the independent capture saw on the bus that are not in run.mcap
@@ -198,7 +203,7 @@ pub async fn campaign(opts: CampaignOptions) -> Result<CampaignReport, BenchErro
         .map_err(|e| BenchError::Io(format!("{}: {e}", p.display())))?;
     for r in &report.cases {
         println!(
-            "{:<7} {:<18} detected {:<5} after {:>4} cycles, safe {:<5} recovered {:<5} alarms {} missed {} missing {}",
+            "{:<7} {:<18} detected {:<5} after {:>4} cycles, safe {:<5} recovered {:<5} alarms {} (+{} outside the fault) missed {} missing {}",
             r.status,
             r.name,
             r.detected,
@@ -206,6 +211,7 @@ pub async fn campaign(opts: CampaignOptions) -> Result<CampaignReport, BenchErro
             r.safe_state_reached.map(|v| v.to_string()).unwrap_or("null".into()),
             r.recovered.map(|v| v.to_string()).unwrap_or("null".into()),
             r.alarm_events,
+            r.alarms_outside_fault,
             r.missed_cycles,
             r.frames_missing_from_record.map(|v| v.to_string()).unwrap_or("n/a".into()),
         );
@@ -270,6 +276,7 @@ async fn run_case(
         safe_state_reached: None,
         recovered: None,
         alarm_events: 0,
+        alarms_outside_fault: 0,
         missed_cycles: 0,
         frames_missing_from_record: None,
         capture: String::new(),
@@ -338,7 +345,15 @@ async fn run_case(
     }
     let period_ns = 1_000_000u64;
     let t_first = rec.first_fault_ns;
-    res.alarm_events = rec.alarms.len() as u64;
+    let (own, outside): (Vec<u64>, Vec<u64>) = match (rec.first_fault_ns, rec.last_fault_ns) {
+        (Some(a), Some(b)) => rec
+            .alarms
+            .iter()
+            .partition(|&&t| t + period_ns >= a && t <= b + ALARM_SLACK_NS),
+        _ => (rec.alarms.clone(), Vec::new()),
+    };
+    res.alarm_events = own.len() as u64;
+    res.alarms_outside_fault = outside.len() as u64;
     let detect_t = match t_first {
         Some(t) => rec
             .detections
@@ -356,8 +371,16 @@ async fn run_case(
     if spec.is_none() {
         if res.detected || res.alarm_events > 0 {
             why.push(format!(
-                "false detection in the fault-free run ({} alarms)",
-                res.alarm_events
+                "false detection in the fault-free run ({} alarms{})",
+                res.alarm_events,
+                if res.missed_cycles > 0 {
+                    format!(
+                        ", {} missed cycles: the host did not keep time",
+                        res.missed_cycles
+                    )
+                } else {
+                    String::new()
+                }
             ));
         }
     } else {
@@ -459,12 +482,18 @@ fn finish_listener(mut l: Listener) -> Option<BTreeMap<u32, u64>> {
     Some(m)
 }
 
+/// How long after a fault's last record (window end, last injection) an alarm
+/// still counts as that fault's: the alarm's own detection (3 cycles) and the
+/// recovery of a node re-created after a `restart`, with margin, ns.
+pub const ALARM_SLACK_NS: u64 = 100_000_000;
+
 /// What the campaign reads back from one run's record.
 #[derive(Default, Debug)]
 struct RecordFacts {
     frames_per_id: BTreeMap<u32, u64>,
     hidden_rx_per_id: BTreeMap<u32, u64>,
     first_fault_ns: Option<u64>,
+    last_fault_ns: Option<u64>,
     detections: Vec<u64>,
     alarms: Vec<u64>,
     alarm_cleared: bool,
@@ -504,6 +533,12 @@ fn read_record(path: &Path) -> RecordFacts {
             let action = v["action"].as_str().unwrap_or("");
             if f.first_fault_ns.is_none_or(|x| t < x) && action != "window-end" {
                 f.first_fault_ns = Some(t);
+            }
+            f.last_fault_ns = Some(f.last_fault_ns.map_or(t, |x| x.max(t)));
+            if action == "restart-requested" {
+                // The node is re-created here: a watchdog the old instance
+                // tripped is gone with it (a later trip would count again).
+                clears.push(t);
             }
             if v["dir"] == "rx" && matches!(action, "dropped" | "suppressed") {
                 if let Some(id) = v["id"].as_u64() {

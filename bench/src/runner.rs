@@ -316,6 +316,9 @@ impl ControllerSide {
                 route.push((*id, i));
             }
         }
+        // Per route entry: inside a run of E2E failures (one event per run, as the
+        // emulators log their commands' failures).
+        let mut e2e_bad = vec![false; route.len()];
         let mut samples: Vec<CycleSample> = Vec::with_capacity(self.cycles as usize + 1);
         let mut outbox = Outbox::new();
         let mut stale_cycles: u32 = 0;
@@ -350,6 +353,7 @@ impl ControllerSide {
                 frames_lost = frames_lost.saturating_add(self.dispatch(
                     &rx,
                     &route,
+                    &mut e2e_bad,
                     &state_offset,
                     &mut state,
                 ));
@@ -396,6 +400,7 @@ impl ControllerSide {
                         frames_lost = frames_lost.saturating_add(self.dispatch(
                             &rx,
                             &route,
+                            &mut e2e_bad,
                             &state_offset,
                             &mut state,
                         ));
@@ -558,10 +563,13 @@ impl ControllerSide {
     }
 
     /// Record and route one received frame; returns frames reported lost by E2E.
+    /// A failed E2E check (CRC, length, repeated counter) is counted per frame
+    /// and logged once per run of failures on its ID (`e2e_bad`, per `route` entry).
     fn dispatch(
         &mut self,
         rx: &RxFrame,
         route: &[(u32, usize)],
+        e2e_bad: &mut [bool],
         offsets: &[usize],
         state: &mut [f64],
     ) -> u16 {
@@ -578,25 +586,29 @@ impl ControllerSide {
             self.event(EventKind::Fault, rx.frame.id(), 0.0);
             return 0;
         }
-        let Some(&(_, di)) = route.iter().find(|(id, _)| *id == rx.frame.id()) else {
+        let Some(ri) = route.iter().position(|(id, _)| *id == rx.frame.id()) else {
             return 0; // another node's traffic (commands of other controllers, SYNC echo)
         };
+        let di = route[ri].1;
         let n = self.drivers[di].state_names().len();
         let slots = &mut state[offsets[di]..offsets[di] + n];
-        match self.drivers[di].on_frame(rx, slots) {
-            Ok(drivers::devices::RxOutcome::Lost(n)) => n as u16,
-            Ok(drivers::devices::RxOutcome::Repeated) => {
-                // Stale data (counter did not advance): rejected, and said once per frame.
-                self.event(EventKind::E2eError, rx.frame.id(), 2.0);
-                0
-            }
-            Ok(_) => 0,
+        let (lost, bad) = match self.drivers[di].on_frame(rx, slots) {
+            Ok(drivers::devices::RxOutcome::Lost(n)) => (n as u16, None),
+            // Stale data (counter did not advance): rejected.
+            Ok(drivers::devices::RxOutcome::Repeated) => (0, Some(2.0)),
+            Ok(_) => (0, None),
             Err(_) => {
                 self.live.bad_frames.fetch_add(1, Ordering::Relaxed);
-                self.event(EventKind::E2eError, rx.frame.id(), 0.0);
-                0
+                (0, Some(0.0))
             }
+        };
+        if let Some(slot) = e2e_bad.get_mut(ri) {
+            if let (Some(code), false) = (bad, *slot) {
+                self.event(EventKind::E2eError, rx.frame.id(), code);
+            }
+            *slot = bad.is_some();
         }
+        lost
     }
 
     /// What the fault layer did since the last call, into the record; a

@@ -729,22 +729,6 @@ fn frame_datagram(frame: &drivers::CanFrame) -> Vec<u8> {
 }
 
 /// `(kind, code)` of every `/bench/events` message in the record.
-fn events(mcap_path: &Path) -> Vec<(String, u64)> {
-    let bytes = std::fs::read(mcap_path).unwrap();
-    let mut out = Vec::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        if m.channel.topic == "/bench/events" {
-            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-            out.push((
-                v["kind"].as_str().unwrap_or("").to_string(),
-                v["code"].as_u64().unwrap_or(0),
-            ));
-        }
-    }
-    out
-}
-
 fn ran(o: &Output) {
     // 0 or 1 (a metric bound may fail on a loaded host); never 2 (error) or a signal.
     assert!(matches!(o.status.code(), Some(0) | Some(1)), "{}", text(o));

@@ -35,6 +35,18 @@ fn campaign_on_the_simulated_bus_passes_every_case() {
     for c in cases {
         assert_eq!(c["frames_missing_from_record"], 0, "{c:#}");
     }
+    // 0.5 s of corrupted ACCEL frames (0x182): every one counted, one event logged.
+    let corrupt = cases.iter().find(|c| c["name"] == "corrupt").unwrap();
+    assert!(
+        corrupt["faults_injected"]["corrupt"].as_u64().unwrap() >= 400,
+        "{corrupt:#}"
+    );
+    let ev = events(&d.path().join("corrupt").join("run.mcap"));
+    let n = ev
+        .iter()
+        .filter(|(k, id)| k == "e2e_error" && *id == 0x182)
+        .count();
+    assert_eq!(n, 1, "one e2e_error event per run of failures: {ev:?}");
     let junit = std::fs::read_to_string(d.path().join("junit.xml")).unwrap();
     assert_eq!(junit.matches("<testcase").count(), 14);
 }

@@ -76,3 +76,21 @@ pub fn text(o: &Output) -> String {
         String::from_utf8_lossy(&o.stderr)
     )
 }
+
+/// The record's `/bench/events` as (kind, code) pairs, in record order.
+#[allow(dead_code)]
+pub fn events(mcap_path: &Path) -> Vec<(String, u64)> {
+    let bytes = std::fs::read(mcap_path).unwrap();
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/bench/events" {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            out.push((
+                v["kind"].as_str().unwrap_or("").to_string(),
+                v["code"].as_u64().unwrap_or(0),
+            ));
+        }
+    }
+    out
+}
