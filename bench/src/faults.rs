@@ -369,10 +369,15 @@ async fn run_case(
     }
     let mut why = Vec::new();
     if spec.is_none() {
-        if res.detected || res.alarm_events > 0 {
+        // Fault-free: no alarm, no watchdog trip, no E2E error. A sensor frame
+        // past its receive window is counted (detected = true) but is not a
+        // false alarm: on the wall-clock buses the host's own latency.
+        if res.alarm_events > 0 || rec.watchdog_trips > 0 || rec.e2e_errors > 0 {
             why.push(format!(
-                "false detection in the fault-free run ({} alarms{})",
+                "false detection in the fault-free run ({} alarms, {} watchdog trips, {} E2E errors{})",
                 res.alarm_events,
+                rec.watchdog_trips,
+                rec.e2e_errors,
                 if res.missed_cycles > 0 {
                     format!(
                         ", {} missed cycles: the host did not keep time",
@@ -406,8 +411,14 @@ async fn run_case(
                 ));
             }
         }
-        if !rec.alarms.is_empty() || rec.watchdog_trips > 0 {
-            let ok = rec.alarm_cleared && rec.watchdog_cleared;
+        if !own.is_empty() || rec.watchdog_trips > 0 {
+            // The fault's own alarms cleared (an alarm outside its span is a
+            // host stall, reported in alarms_outside_fault).
+            let own_cleared = own
+                .iter()
+                .max()
+                .is_none_or(|&a| rec.recoveries.iter().any(|&r| r > a));
+            let ok = own_cleared && rec.watchdog_cleared;
             res.recovered = Some(ok);
             if !ok {
                 why.push("did not recover after the fault window".into());
@@ -496,7 +507,8 @@ struct RecordFacts {
     last_fault_ns: Option<u64>,
     detections: Vec<u64>,
     alarms: Vec<u64>,
-    alarm_cleared: bool,
+    recoveries: Vec<u64>,
+    e2e_errors: u64,
     watchdog_trips: u64,
     watchdog_cleared: bool,
     safe_cmd_after_alarm: bool,
@@ -557,7 +569,11 @@ fn read_record(path: &Path) -> RecordFacts {
                     f.detections.push(t);
                 }
                 "watchdog_clear" => clears.push(t),
-                "e2e_error" | "fault" | "deadline_miss" => f.detections.push(t),
+                "e2e_error" => {
+                    f.e2e_errors += 1;
+                    f.detections.push(t);
+                }
+                "fault" | "deadline_miss" => f.detections.push(t),
                 _ => {}
             }
         } else if topic == "/bench/cycle" {
@@ -569,9 +585,11 @@ fn read_record(path: &Path) -> RecordFacts {
             }
         }
     }
+    // A device's watchdog tripping after the controller's last cycle is the end
+    // of the run (commands stop; the device going safe is what it should do).
+    trips.retain(|&t| last_cycle_ns == 0 || t <= last_cycle_ns);
     f.watchdog_trips = trips.len() as u64;
-    let last_alarm = f.alarms.iter().copied().max();
-    f.alarm_cleared = last_alarm.is_none_or(|a| recov.iter().any(|&r| r > a));
+    f.recoveries = recov;
     f.watchdog_cleared = trips
         .iter()
         .max()

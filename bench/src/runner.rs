@@ -541,7 +541,21 @@ impl ControllerSide {
         outbox.clear();
         // One more period on the bus so the safe commands are delivered (in virtual
         // time nothing moves unless a port advances the clock).
+        // The devices' answers to the last SYNC arrive in it: recorded, as every
+        // frame that crosses the bus is (on a wall-clock bus they would
+        // otherwise be missing from the record beside an outside capture).
         let t_end = self.bus.now_ns() + self.period_ns;
+        while let Ok(Some(rx)) = self.bus.recv_until(t_end) {
+            self.live.received.fetch_add(1, Ordering::Relaxed);
+            self.recorder.push(RecordItem::Frame {
+                bus: self.bus_index,
+                dir: Direction::Rx,
+                frame: rx.frame,
+                mono_ns: rx.mono_ns,
+                wall_ns: rx.wall_ns,
+                source: rx.source,
+            });
+        }
         self.bus.sleep_until(t_end);
         self.drain_faults(wall_off);
         self.controller.stop();
