@@ -186,6 +186,39 @@ enum Command {
         /// Where to write the recovered file.
         output: PathBuf,
     },
+    /// Run a sweep (grid, lists, seeded random draws over a scenario; docs/sweeps.md):
+    /// one run per point in DIR/points/<I>/, merged into DIR/sweep.json,
+    /// sweep.csv, junit.xml and report.html. Resumes: only points without a
+    /// complete result run. `--point I` runs point I alone.
+    Sweep {
+        /// Sweep name (sweeps/NAME.toml) or path to a sweep TOML file.
+        sweep: String,
+        /// Where the points run: `local` (worker processes) or `slurm` (one job array).
+        #[arg(long, value_enum, default_value = "local")]
+        executor: crate::sweep::Executor,
+        /// Local worker processes (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Override: `KEY=VALUE` (a scenario parameter as a dotted path, a run
+        /// option rho_hz/controller/fault/bus, or the sweep's draws/draw_seed), repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Output directory.
+        #[arg(long, default_value = "out/sweep")]
+        out: PathBuf,
+        /// Run point I alone into DIR/points/I/ (what each worker and array task runs).
+        #[arg(long)]
+        point: Option<usize>,
+        /// Slurm: print the batch script instead of submitting.
+        #[arg(long)]
+        dry_run: bool,
+        /// Slurm: at most this many array tasks at once (`--array=…%MAX`).
+        #[arg(long)]
+        max_parallel: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Print the planned bus load of a scenario.
     Busload {
         /// Scenario name or path.
@@ -255,6 +288,18 @@ fn real_main() -> Result<i32> {
                         ),
                         Err(e) => println!("{:<16} INVALID: {e}", p.display()),
                     }
+                }
+            }
+            for (p, f) in crate::sweep::file::list() {
+                match f {
+                    Ok(f) => println!(
+                        "{:<16} sweep of {}: {}  ({})",
+                        f.name,
+                        f.scenario,
+                        f.description,
+                        p.display()
+                    ),
+                    Err(e) => println!("{:<16} INVALID sweep: {e}", p.display()),
                 }
             }
             Ok(0)
@@ -610,6 +655,58 @@ fn real_main() -> Result<i32> {
                 crate::busload::MAX_CLASSIC_LOAD_PCT
             );
             Ok(0)
+        }
+        Command::Sweep {
+            sweep,
+            executor,
+            jobs,
+            sets,
+            out,
+            point,
+            dry_run,
+            max_parallel,
+            quiet,
+        } => {
+            let sets = sets
+                .iter()
+                .map(|s| crate::sweep::plan::parse_set(s))
+                .collect::<Result<Vec<_>, _>>()?;
+            if let Some(i) = point {
+                return Ok(crate::sweep::run_one(&sweep, &sets, &out, i)?);
+            }
+            let o = crate::sweep::SweepOptions {
+                sweep,
+                sets,
+                out: out.clone(),
+                executor,
+                jobs,
+                progress: !quiet,
+                dry_run,
+                max_parallel,
+            };
+            let r = crate::sweep::run_all(&o)?;
+            let c = &r.merged.counts;
+            println!(
+                "sweep {}: {} points (ran {} now): pass {} fail {} error {} missing {}; pass rate {}",
+                r.merged.sweep,
+                c.points,
+                r.ran,
+                c.pass,
+                c.fail,
+                c.error,
+                c.missing,
+                match (c.pass_rate, c.pass_rate_ci) {
+                    (Some(p), Some([lo, hi])) => format!(
+                        "{:.1} % (95 % Wilson interval {:.1}–{:.1} %)",
+                        100.0 * p,
+                        100.0 * lo,
+                        100.0 * hi
+                    ),
+                    _ => "n/a".into(),
+                }
+            );
+            println!("outputs in {} (sweep.json, sweep.csv, junit.xml, report.html)", out.display());
+            Ok(r.exit_code())
         }
         Command::Canopen { cmd } => crate::canopen_cli::run(cmd),
         Command::CheckDbc { file } => {

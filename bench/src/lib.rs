@@ -9,6 +9,7 @@
 //! - [`lpv_experiment`], [`lpv_report`]: the MIVIDA LPV experiments (`bench run mivida-fixed --controller …`) and their HTML report.
 //! - [`recorder`]: the MCAP recorder behind a lock-free ring; [`export`]: candump export.
 //! - [`summary`], [`stats`], [`metrics`], [`busload`]: what a run measured.
+//! - [`sweep`]: sweeps and Monte Carlo campaigns over a scenario (`bench sweep`).
 pub mod busload;
 pub mod canopen_cli;
 pub mod cli;
@@ -28,6 +29,7 @@ pub mod runner;
 pub mod scenario;
 pub mod stats;
 pub mod summary;
+pub mod sweep;
 
 use thiserror::Error;
 
