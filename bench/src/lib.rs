@@ -8,6 +8,7 @@
 //! - [`identify`]: the FRF identification experiment (`bench identify`).
 //! - [`lpv_experiment`], [`lpv_report`]: the MIVIDA LPV experiments (`bench run mivida-fixed --controller …`) and their HTML report.
 //! - [`recorder`]: the MCAP recorder behind a lock-free ring; [`export`]: candump export.
+//! - [`slurm`]: Slurm job arrays for `bench sweep --executor slurm` (sbatch, squeue, scancel).
 //! - [`summary`], [`stats`], [`metrics`], [`busload`]: what a run measured.
 pub mod busload;
 pub mod canopen_cli;
@@ -26,6 +27,7 @@ pub mod rt;
 pub mod run;
 pub mod runner;
 pub mod scenario;
+pub mod slurm;
 pub mod stats;
 pub mod summary;
 
