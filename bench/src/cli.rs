@@ -684,7 +684,9 @@ fn real_main() -> Result<i32> {
                 dry_run,
                 max_parallel,
             };
-            let r = crate::sweep::run_all(&o)?;
+            let Some(r) = crate::sweep::run_all(&o)? else {
+                return Ok(0);
+            };
             let c = &r.merged.counts;
             println!(
                 "sweep {}: {} points (ran {} now): pass {} fail {} error {} missing {}; pass rate {}",
@@ -705,7 +707,10 @@ fn real_main() -> Result<i32> {
                     _ => "n/a".into(),
                 }
             );
-            println!("outputs in {} (sweep.json, sweep.csv, junit.xml, report.html)", out.display());
+            println!(
+                "outputs in {} (sweep.json, sweep.csv, junit.xml, report.html)",
+                out.display()
+            );
             Ok(r.exit_code())
         }
         Command::Canopen { cmd } => crate::canopen_cli::run(cmd),

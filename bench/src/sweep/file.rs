@@ -163,8 +163,8 @@ pub fn load(name_or_path: &str) -> Result<LoadedSweep, SweepError> {
     let path = resolve(name_or_path)?;
     let text = std::fs::read_to_string(&path)
         .map_err(|e| SweepError::Input(format!("{}: cannot read: {e}", path.display())))?;
-    let file: SweepFile = toml::from_str(&text)
-        .map_err(|e| SweepError::Input(format!("{}: {e}", path.display())))?;
+    let file: SweepFile =
+        toml::from_str(&text).map_err(|e| SweepError::Input(format!("{}: {e}", path.display())))?;
     Ok(LoadedSweep { file, path })
 }
 

@@ -28,8 +28,9 @@ pub fn run(plan: &Plan, o: &SweepOptions, todo: &[usize]) -> Result<(), SweepErr
         );
         jobs = 1;
     }
-    let exe = std::env::current_exe()
-        .map_err(|e| SweepError::Io(format!("cannot find this executable to spawn workers: {e}")))?;
+    let exe = std::env::current_exe().map_err(|e| {
+        SweepError::Io(format!("cannot find this executable to spawn workers: {e}"))
+    })?;
     let bar = if o.progress {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
         b.set_style(
@@ -95,8 +96,10 @@ pub fn run(plan: &Plan, o: &SweepOptions, todo: &[usize]) -> Result<(), SweepErr
                     erred += 1;
                     let msg = format!(
                         "point {i}: {status} (exit {}): {}; log {}",
-                        code.map(|c| c.to_string()).unwrap_or_else(|| "by signal".into()),
-                        rec.and_then(|r| r.error).unwrap_or_else(|| "no point.json written".into()),
+                        code.map(|c| c.to_string())
+                            .unwrap_or_else(|| "by signal".into()),
+                        rec.and_then(|r| r.error)
+                            .unwrap_or_else(|| "no point.json written".into()),
                         point_dir(&o.out, i).join("log.txt").display()
                     );
                     match &bar {

@@ -178,7 +178,11 @@ pub fn merge(plan: &Plan, out: &Path) -> Result<Merged, SweepError> {
         scenario_origin: plan.scenario.origin.clone(),
         draw_seed: plan.draw_seed,
         draws: plan.draws,
-        fixed: plan.fixed.iter().map(|(k, v)| (k.clone(), json(v))).collect(),
+        fixed: plan
+            .fixed
+            .iter()
+            .map(|(k, v)| (k.clone(), json(v)))
+            .collect(),
         params: plan
             .params
             .iter()
@@ -232,7 +236,11 @@ pub fn csv(m: &Merged) -> String {
     head.extend(m.metric_names.iter().map(|n| format!("{n}.pass")));
     head.extend(m.figure_names.iter().cloned());
     head.extend(["error".into(), "log".into(), "command".into()]);
-    let mut s = head.iter().map(|h| csv_field(h)).collect::<Vec<_>>().join(",");
+    let mut s = head
+        .iter()
+        .map(|h| csv_field(h))
+        .collect::<Vec<_>>()
+        .join(",");
     s.push('\n');
     for r in &m.rows {
         let mut f: Vec<String> = vec![
@@ -240,7 +248,11 @@ pub fn csv(m: &Merged) -> String {
             r.status.clone(),
             r.draw.map(|d| d.to_string()).unwrap_or_default(),
         ];
-        f.extend(m.params.iter().map(|(k, _)| r.params.get(k).map(cell).unwrap_or_default()));
+        f.extend(
+            m.params
+                .iter()
+                .map(|(k, _)| r.params.get(k).map(cell).unwrap_or_default()),
+        );
         f.extend(m.metric_names.iter().map(|n| {
             r.metrics
                 .get(n)
@@ -302,8 +314,12 @@ pub fn junit(m: &Merged) -> Result<String, SweepError> {
                     .map(|(n, c)| {
                         format!(
                             "{n} = {} outside [{}, {}]",
-                            c.value.map(|v| format!("{v:.6}")).unwrap_or_else(|| "n/a".into()),
-                            c.min.map(|v| v.to_string()).unwrap_or_else(|| "-inf".into()),
+                            c.value
+                                .map(|v| format!("{v:.6}"))
+                                .unwrap_or_else(|| "n/a".into()),
+                            c.min
+                                .map(|v| v.to_string())
+                                .unwrap_or_else(|| "-inf".into()),
                             c.max.map(|v| v.to_string()).unwrap_or_else(|| "inf".into())
                         )
                     })
@@ -328,5 +344,7 @@ pub fn junit(m: &Merged) -> Result<String, SweepError> {
         suite.add_test_case(case);
     }
     report.add_test_suite(suite);
-    report.to_string().map_err(|e| SweepError::Io(e.to_string()))
+    report
+        .to_string()
+        .map_err(|e| SweepError::Io(e.to_string()))
 }

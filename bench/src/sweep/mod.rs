@@ -8,6 +8,7 @@
 //! - [`merge`]: DIR/sweep.json, sweep.csv, junit.xml from the points' markers.
 //! - [`interval`]: the pass rate's Wilson score interval.
 //! - [`report`]: DIR/report.html with plots.
+//! - [`slurm_exec`]: the Slurm executor (one job array, [`crate::slurm`]).
 
 pub mod file;
 pub mod interval;
@@ -16,6 +17,7 @@ pub mod merge;
 pub mod plan;
 pub mod point;
 pub mod report;
+pub mod slurm_exec;
 
 use std::path::PathBuf;
 use thiserror::Error;
@@ -106,8 +108,9 @@ pub fn run_one(
     })
 }
 
-/// Run every point that has no complete marker yet, then merge.
-pub fn run_all(o: &SweepOptions) -> Result<SweepOutcome, SweepError> {
+/// Run every point that has no complete marker yet, then merge. `None`:
+/// a Slurm dry run (the batch script was printed, nothing ran).
+pub fn run_all(o: &SweepOptions) -> Result<Option<SweepOutcome>, SweepError> {
     let plan = plan::Plan::new(file::load(&o.sweep)?, &o.sets)?;
     // Every point's scenario is checked before anything runs.
     for i in 0..plan.n_points {
@@ -132,17 +135,22 @@ pub fn run_all(o: &SweepOptions) -> Result<SweepOutcome, SweepError> {
         }
     );
     match o.executor {
-        Executor::Local => local::run(&plan, o, &todo)?,
-        Executor::Slurm => {
+        Executor::Local if o.dry_run => {
             return Err(SweepError::Input(
-                "--executor slurm is not available in this build (the Slurm module is not merged yet): use --executor local".into(),
+                "--dry-run prints the Slurm batch script: use it with --executor slurm".into(),
             ))
         }
+        Executor::Local => local::run(&plan, o, &todo)?,
+        Executor::Slurm if o.dry_run => {
+            print!("{}", slurm_exec::dry_run(&plan, o, &todo)?);
+            return Ok(None);
+        }
+        Executor::Slurm => slurm_exec::run(&plan, o, &todo)?,
     }
     let merged = merge::merge(&plan, &o.out)?;
     report::write(&plan, &merged, &o.out)?;
-    Ok(SweepOutcome {
+    Ok(Some(SweepOutcome {
         merged,
         ran: todo.len(),
-    })
+    }))
 }

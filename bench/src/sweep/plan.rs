@@ -257,9 +257,8 @@ impl Plan {
     pub fn new(sweep: LoadedSweep, sets: &[(String, String)]) -> Result<Plan, SweepError> {
         let f = &sweep.file;
         let origin = sweep.path.display().to_string();
-        let scenario = crate::scenario::load(&f.scenario).map_err(|e| {
-            SweepError::Input(format!("{origin}: field `scenario`: {e}"))
-        })?;
+        let scenario = crate::scenario::load(&f.scenario)
+            .map_err(|e| SweepError::Input(format!("{origin}: field `scenario`: {e}")))?;
         let base: toml::Table = toml::from_str(&scenario.text)
             .map_err(|e| SweepError::Input(format!("{}: {e}", scenario.origin)))?;
         let mut plan = Plan {
@@ -287,11 +286,9 @@ impl Plan {
         for (k, v, what) in fixed {
             let v = match k.as_str() {
                 "draws" => {
-                    plan.draws = v
-                        .as_integer()
-                        .filter(|n| *n >= 1)
-                        .ok_or_else(|| SweepError::Input(format!("{what}: draws must be an integer ≥ 1")))?
-                        as usize;
+                    plan.draws = v.as_integer().filter(|n| *n >= 1).ok_or_else(|| {
+                        SweepError::Input(format!("{what}: draws must be an integer ≥ 1"))
+                    })? as usize;
                     draws_given = true;
                     continue;
                 }
@@ -338,9 +335,12 @@ impl Plan {
         let mut n: usize = plan.draws.max(1);
         for p in &plan.params {
             if let Source::Axis(v) = &p.source {
-                n = n.checked_mul(v.len()).filter(|n| *n <= MAX_POINTS).ok_or_else(|| {
-                    SweepError::Input(format!("{origin}: more than {MAX_POINTS} points"))
-                })?;
+                n = n
+                    .checked_mul(v.len())
+                    .filter(|n| *n <= MAX_POINTS)
+                    .ok_or_else(|| {
+                        SweepError::Input(format!("{origin}: more than {MAX_POINTS} points"))
+                    })?;
             }
         }
         plan.n_points = n;
@@ -423,7 +423,9 @@ impl Plan {
         // The key exists (and fits its first value) before anything else.
         if let Some(g) = &p.grid {
             if !(g.start.is_finite() && g.stop.is_finite() && g.step.is_finite()) {
-                return Err(SweepError::Input("grid: start, stop, step must be finite".into()));
+                return Err(SweepError::Input(
+                    "grid: start, stop, step must be finite".into(),
+                ));
             }
             if g.step <= 0.0 || g.stop < g.start {
                 return Err(SweepError::Input(format!(
@@ -461,7 +463,10 @@ impl Plan {
                 source: Source::Axis(vals),
             });
         }
-        let r = p.random.as_ref().ok_or_else(|| SweepError::Input("no source".into()))?;
+        let r = p
+            .random
+            .as_ref()
+            .ok_or_else(|| SweepError::Input("no source".into()))?;
         let dist = self.resolve_dist(&p.key, r)?;
         // The key must take a float.
         let probe = match dist {
@@ -485,7 +490,10 @@ impl Plan {
     fn resolve_dist(&self, key: &str, r: &RandomDecl) -> Result<Dist, SweepError> {
         let need = |name: &str, v: Option<f64>| {
             v.filter(|x| x.is_finite()).ok_or_else(|| {
-                SweepError::Input(format!("random dist \"{}\" needs a finite `{name}`", r.dist))
+                SweepError::Input(format!(
+                    "random dist \"{}\" needs a finite `{name}`",
+                    r.dist
+                ))
             })
         };
         let base = || -> Result<f64, SweepError> {
@@ -496,21 +504,25 @@ impl Plan {
                 )));
             }
             let b = lookup(&self.base, key, &self.scenario, self.lpv())?;
-            as_f64(b).ok_or_else(|| {
-                SweepError::Input(format!("`{key}` = {b} is not a number"))
-            })
+            as_f64(b).ok_or_else(|| SweepError::Input(format!("`{key}` = {b} is not a number")))
         };
         match r.dist.as_str() {
             "uniform_rel" => {
                 let pct = need("pct", r.pct)?;
                 let b = base()?;
                 let (a, c) = (b * (1.0 - pct / 100.0), b * (1.0 + pct / 100.0));
-                Ok(Dist::Uniform { lo: a.min(c), hi: a.max(c) })
+                Ok(Dist::Uniform {
+                    lo: a.min(c),
+                    hi: a.max(c),
+                })
             }
             "normal_rel" => {
                 let pct = need("pct", r.pct)?;
                 let b = base()?;
-                Ok(Dist::Normal { mean: b, sd: (b * pct / 100.0).abs() })
+                Ok(Dist::Normal {
+                    mean: b,
+                    sd: (b * pct / 100.0).abs(),
+                })
             }
             "uniform" => {
                 let (lo, hi) = (need("min", r.min)?, need("max", r.max)?);
@@ -537,8 +549,7 @@ impl Plan {
         let bus_of = |v: &toml::Value| v.as_str().map(|s| s != "sim").unwrap_or(false);
         !self.fixed.iter().any(|(k, v)| k == "bus" && bus_of(v))
             && !self.params.iter().any(|p| {
-                p.key == "bus"
-                    && matches!(&p.source, Source::Axis(vs) if vs.iter().any(bus_of))
+                p.key == "bus" && matches!(&p.source, Source::Axis(vs) if vs.iter().any(bus_of))
             })
     }
 
@@ -553,8 +564,16 @@ impl Plan {
                 self.n_points.saturating_sub(1)
             )));
         }
-        let draw = if self.draws > 0 { index % self.draws } else { 0 };
-        let mut rest = if self.draws > 0 { index / self.draws } else { index };
+        let draw = if self.draws > 0 {
+            index % self.draws
+        } else {
+            0
+        };
+        let mut rest = if self.draws > 0 {
+            index / self.draws
+        } else {
+            index
+        };
         let mut pos = vec![0usize; self.params.len()];
         for (j, p) in self.params.iter().enumerate().rev() {
             if let Source::Axis(v) = &p.source {
@@ -569,7 +588,9 @@ impl Plan {
             .map(|(p, k)| {
                 let v = match &p.source {
                     Source::Axis(v) => v[k].clone(),
-                    Source::Random(d) => toml::Value::Float(draw_value(self.draw_seed, draw, &p.key, *d)),
+                    Source::Random(d) => {
+                        toml::Value::Float(draw_value(self.draw_seed, draw, &p.key, *d))
+                    }
                 };
                 (p.key.clone(), v)
             })
@@ -599,9 +620,10 @@ impl Plan {
                         if s.is_empty() || s == "none" {
                             continue;
                         }
-                        run.faults.push(s.parse().map_err(|e| {
-                            SweepError::Input(format!("fault = \"{s}\": {e}"))
-                        })?);
+                        run.faults.push(
+                            s.parse()
+                                .map_err(|e| SweepError::Input(format!("fault = \"{s}\": {e}")))?,
+                        );
                     }
                 }
                 "bus" => {
@@ -616,8 +638,11 @@ impl Plan {
         let scenario_text = toml::to_string(&table).map_err(|e| {
             SweepError::Input(format!("point {index}: cannot write its scenario: {e}"))
         })?;
-        crate::scenario::parse(&scenario_text, &format!("{} point {index}", self.scenario.origin))
-            .map_err(|e| SweepError::Input(format!("point {index} ({}): {e}", describe(&params))))?;
+        crate::scenario::parse(
+            &scenario_text,
+            &format!("{} point {index}", self.scenario.origin),
+        )
+        .map_err(|e| SweepError::Input(format!("point {index} ({}): {e}", describe(&params))))?;
         Ok(PointSetup {
             index,
             params,

@@ -72,8 +72,7 @@ pub fn read_record(out: &Path, index: usize) -> Option<PointRecord> {
 /// Quote one shell word when needed.
 pub fn shell_word(s: &str) -> String {
     if !s.is_empty()
-        && s
-            .chars()
+        && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || "_./=:,@+-%".contains(c))
     {
         s.to_string()

@@ -94,7 +94,9 @@ fn badness(s: &Series, v: f64) -> f64 {
     match (s.min, s.max) {
         (_, Some(hi)) if s.min.is_none() => (v - hi) / hi.abs().max(1e-12),
         (Some(lo), None) => (lo - v) / lo.abs().max(1e-12),
-        (Some(lo), Some(hi)) => ((lo - v) / lo.abs().max(1e-12)).max((v - hi) / hi.abs().max(1e-12)),
+        (Some(lo), Some(hi)) => {
+            ((lo - v) / lo.abs().max(1e-12)).max((v - hi) / hi.abs().max(1e-12))
+        }
         _ => v,
     }
 }
@@ -238,7 +240,12 @@ pub fn write(plan: &Plan, m: &Merged, out: &Path) -> Result<(), SweepError> {
     }
     h.push_str("<th>log</th><th>rerun</th></tr>");
     for r in &m.rows {
-        let _ = write!(h, "<tr><td>{}</td><td class=\"{st}\">{st}</td>", r.index, st = r.status);
+        let _ = write!(
+            h,
+            "<tr><td>{}</td><td class=\"{st}\">{st}</td>",
+            r.index,
+            st = r.status
+        );
         for (k, _) in &m.params {
             let _ = write!(
                 h,
@@ -296,7 +303,10 @@ mod plots {
             return (0.0, 1.0);
         }
         if hi - lo < 1e-12 * (1.0 + lo.abs()) {
-            return (lo - 0.5 * (1.0 + lo.abs()) * 0.01, hi + 0.5 * (1.0 + hi.abs()) * 0.01);
+            return (
+                lo - 0.5 * (1.0 + lo.abs()) * 0.01,
+                hi + 0.5 * (1.0 + hi.abs()) * 0.01,
+            );
         }
         let pad = 0.05 * (hi - lo);
         (lo - pad, hi + pad)
@@ -307,7 +317,12 @@ mod plots {
     }
 
     /// Metric against a parameter; pass green, fail red; bounds dashed-grey.
-    pub fn scatter(s: &Series, key: &str, xs: &[Option<f64>], rows: &[Row]) -> Result<String, String> {
+    pub fn scatter(
+        s: &Series,
+        key: &str,
+        xs: &[Option<f64>],
+        rows: &[Row],
+    ) -> Result<String, String> {
         let pts: Vec<(f64, f64, bool)> = s
             .values
             .iter()
@@ -345,7 +360,12 @@ mod plots {
                 Circle::new(
                     (*x, *y),
                     3,
-                    if *ok { RGBColor(20, 140, 40) } else { RGBColor(200, 30, 30) }.filled(),
+                    if *ok {
+                        RGBColor(20, 140, 40)
+                    } else {
+                        RGBColor(200, 30, 30)
+                    }
+                    .filled(),
                 )
             }))
             .map_err(err)?;
@@ -386,7 +406,10 @@ mod plots {
                 .map_err(err)?;
             ch.draw_series(counts.iter().enumerate().map(|(k, n)| {
                 let a = x0 + k as f64 * w;
-                Rectangle::new([(a, 0.0), (a + w, *n as f64)], RGBColor(60, 110, 200).filled())
+                Rectangle::new(
+                    [(a, 0.0), (a + w, *n as f64)],
+                    RGBColor(60, 110, 200).filled(),
+                )
             }))
             .map_err(err)?;
             for b in s.min.iter().chain(s.max.iter()) {
