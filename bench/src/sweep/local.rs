@@ -15,6 +15,30 @@ pub fn default_jobs() -> usize {
         .unwrap_or(1)
 }
 
+fn spawn(
+    exe: &std::path::Path,
+    plan: &Plan,
+    o: &SweepOptions,
+    i: usize,
+) -> Result<Child, SweepError> {
+    let dir = point_dir(&o.out, i);
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| SweepError::Io(format!("{}: cannot create: {e}", dir.display())))?;
+    let log_path = dir.join("log.txt");
+    let log = std::fs::File::create(&log_path)
+        .map_err(|e| SweepError::Io(format!("{}: {e}", log_path.display())))?;
+    let log2 = log
+        .try_clone()
+        .map_err(|e| SweepError::Io(format!("{}: {e}", log_path.display())))?;
+    Command::new(exe)
+        .args(point_args(plan, &o.out, i))
+        .stdin(Stdio::null())
+        .stdout(log)
+        .stderr(log2)
+        .spawn()
+        .map_err(|e| SweepError::Io(format!("cannot start {}: {e}", exe.display())))
+}
+
 /// Run `todo` (point indices) with `o.jobs` workers; returns when all exited.
 pub fn run(plan: &Plan, o: &SweepOptions, todo: &[usize]) -> Result<(), SweepError> {
     if todo.is_empty() {
@@ -50,23 +74,22 @@ pub fn run(plan: &Plan, o: &SweepOptions, todo: &[usize]) -> Result<(), SweepErr
     loop {
         while running.len() < jobs {
             let Some(i) = queue.next() else { break };
-            let dir = point_dir(&o.out, i);
-            std::fs::create_dir_all(&dir)
-                .map_err(|e| SweepError::Io(format!("{}: cannot create: {e}", dir.display())))?;
-            let log_path = dir.join("log.txt");
-            let log = std::fs::File::create(&log_path)
-                .map_err(|e| SweepError::Io(format!("{}: {e}", log_path.display())))?;
-            let log2 = log
-                .try_clone()
-                .map_err(|e| SweepError::Io(format!("{}: {e}", log_path.display())))?;
-            let child = Command::new(&exe)
-                .args(point_args(plan, &o.out, i))
-                .stdin(Stdio::null())
-                .stdout(log)
-                .stderr(log2)
-                .spawn()
-                .map_err(|e| SweepError::Io(format!("cannot start {}: {e}", exe.display())))?;
-            running.push((i, child));
+            match spawn(&exe, plan, o, i) {
+                Ok(child) => running.push((i, child)),
+                Err(e) => {
+                    // This point cannot start (its folder, its log): the merge
+                    // records it as missing; the others go on.
+                    erred += 1;
+                    let msg = format!("point {i}: cannot start: {e}");
+                    match &bar {
+                        Some(b) => {
+                            b.println(msg);
+                            b.inc(1);
+                        }
+                        None => eprintln!("{msg}"),
+                    }
+                }
+            }
         }
         if running.is_empty() {
             break;

@@ -569,11 +569,7 @@ impl Plan {
         } else {
             0
         };
-        let mut rest = if self.draws > 0 {
-            index / self.draws
-        } else {
-            index
-        };
+        let mut rest = index.checked_div(self.draws).unwrap_or(index);
         let mut pos = vec![0usize; self.params.len()];
         for (j, p) in self.params.iter().enumerate().rev() {
             if let Source::Axis(v) = &p.source {
