@@ -20,7 +20,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// List the built-in scenarios (and scenarios/*.toml beside the working directory).
+    /// List the built-in scenarios (and scenarios/*.toml and sweeps/*.toml beside the working directory).
     List,
     /// Run a scenario: writes DIR/run.mcap, DIR/summary.json, DIR/junit.xml.
     Run {
