@@ -395,3 +395,69 @@ fn wilson_interval_matches_scipy() {
         );
     }
 }
+
+/// The MIVIDA grid: 11 frequencies 35..85 Hz; a controller file that does
+/// not exist makes every point an `error` row naming the file (fast: the
+/// law is loaded before the run), and the Slurm dry run prints one array of
+/// 11 tasks each running its point.
+#[test]
+fn mivida_grid_points_and_slurm_dry_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grid");
+    let ctl = dir.path().join("no-such-controller.json");
+    let set = format!("controller={}", ctl.display());
+    let o = bench(&[
+        "sweep",
+        "mivida-frequency-grid",
+        "--set",
+        &set,
+        "--out",
+        s(&out),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let m = json(&out.join("sweep.json"));
+    let rows = m["rows"].as_array().unwrap();
+    let rho: Vec<f64> = rows
+        .iter()
+        .map(|r| r["params"]["rho_hz"].as_f64().unwrap())
+        .collect();
+    assert_eq!(
+        rho,
+        (0..11).map(|k| 35.0 + 5.0 * k as f64).collect::<Vec<_>>()
+    );
+    for r in rows {
+        assert_eq!(r["status"], "error", "{r}");
+        assert!(
+            r["error"]
+                .as_str()
+                .unwrap()
+                .contains("no-such-controller.json"),
+            "{r}"
+        );
+    }
+    assert_eq!(m["counts"]["error"], 11);
+    assert!(m["counts"]["pass_rate"].is_null());
+
+    let o = bench(&[
+        "sweep",
+        "mivida-frequency-grid",
+        "--set",
+        &set,
+        "--out",
+        s(&out),
+        "--executor",
+        "slurm",
+        "--dry-run",
+        "--max-parallel",
+        "4",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let script = String::from_utf8_lossy(&o.stdout);
+    assert!(script.contains("#SBATCH --array=0-10%4"), "{script}");
+    assert!(
+        script.contains("mivida-frequency-grid.toml --set controller=")
+            && script.contains("--point \"$SLURM_ARRAY_TASK_ID\""),
+        "{script}"
+    );
+}
