@@ -461,3 +461,43 @@ fn mivida_grid_points_and_slurm_dry_run() {
         "{script}"
     );
 }
+
+/// A sweep on a real bus (the UDP host bus: wall-clock timing) runs one
+/// point at a time, says so, and its points still complete.
+#[test]
+fn a_real_bus_sweep_runs_one_point_at_a_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("udp");
+    let (group, port) = common::unique_udp(9);
+    let f = sweep_file(
+        dir.path(),
+        "udp",
+        "scenario = \"fin-servo\"\n[[param]]\nkey = \"duration_s\"\nvalues = [0.3, 0.4]\n",
+    );
+    let bus = format!("bus=udp:{group}:{port}");
+    let o = bench(&[
+        "sweep",
+        &f,
+        "--set",
+        &bus,
+        "--jobs",
+        "2",
+        "--out",
+        s(&out),
+        "--quiet",
+    ]);
+    let t = text(&o);
+    assert!(
+        t.contains("running one point at a time (--jobs 2 ignored)"),
+        "{t}"
+    );
+    let m = json(&out.join("sweep.json"));
+    assert_eq!(m["counts"]["error"], 0, "{t}");
+    assert_eq!(m["counts"]["missing"], 0, "{t}");
+    let sum = json(&out.join("points/1/summary.json"));
+    assert!(sum["bus"].as_str().unwrap().contains("udp"), "{sum}");
+    assert!(
+        (sum["duration_s"].as_f64().unwrap() - 0.4).abs() < 0.01,
+        "{sum}"
+    );
+}
