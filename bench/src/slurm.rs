@@ -613,37 +613,49 @@ extern "C" fn on_signal(_: libc::c_int) {
     INTERRUPTED.store(true, Ordering::SeqCst);
 }
 
-/// SIGINT and SIGTERM set [`INTERRUPTED`] while this lives; the previous handlers
-/// come back on drop.
-struct SignalGuard {
-    old: [(libc::c_int, libc::sigaction); 2],
-}
+/// The handlers SIGINT and SIGTERM had before the first live [`SignalGuard`], and how
+/// many guards live (waits may run in several threads at once).
+static GUARDS: std::sync::Mutex<(usize, Vec<(libc::c_int, libc::sigaction)>)> =
+    std::sync::Mutex::new((0, Vec::new()));
+
+/// SIGINT and SIGTERM set [`INTERRUPTED`] while a guard lives; the previous handlers
+/// come back when the last one is dropped.
+struct SignalGuard;
 
 impl SignalGuard {
     fn install() -> Self {
-        INTERRUPTED.store(false, Ordering::SeqCst);
-        let mut old = [(libc::SIGINT, unsafe { std::mem::zeroed() }); 2];
-        old[1].0 = libc::SIGTERM;
-        for (sig, prev) in old.iter_mut() {
-            // SAFETY: a plain handler that only stores an atomic; sigaction structs are
-            // zero-initialised and filled as the man page says.
-            unsafe {
-                let mut sa: libc::sigaction = std::mem::zeroed();
-                sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-                libc::sigemptyset(&mut sa.sa_mask);
-                libc::sigaction(*sig, &sa, prev);
+        let mut g = GUARDS.lock().unwrap_or_else(|e| e.into_inner());
+        if g.0 == 0 {
+            INTERRUPTED.store(false, Ordering::SeqCst);
+            g.1.clear();
+            for sig in [libc::SIGINT, libc::SIGTERM] {
+                // SAFETY: a plain handler that only stores an atomic; the sigaction
+                // structs are zero-initialised and filled as sigaction(2) says.
+                unsafe {
+                    let mut sa: libc::sigaction = std::mem::zeroed();
+                    sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+                    libc::sigemptyset(&mut sa.sa_mask);
+                    let mut prev: libc::sigaction = std::mem::zeroed();
+                    libc::sigaction(sig, &sa, &mut prev);
+                    g.1.push((sig, prev));
+                }
             }
         }
-        Self { old }
+        g.0 += 1;
+        Self
     }
 }
 
 impl Drop for SignalGuard {
     fn drop(&mut self) {
-        for (sig, prev) in &self.old {
-            // SAFETY: restores the handler saved by `install`.
-            unsafe {
-                libc::sigaction(*sig, prev, std::ptr::null_mut());
+        let mut g = GUARDS.lock().unwrap_or_else(|e| e.into_inner());
+        g.0 = g.0.saturating_sub(1);
+        if g.0 == 0 {
+            for (sig, prev) in g.1.drain(..) {
+                // SAFETY: restores the handler saved by the first `install`.
+                unsafe {
+                    libc::sigaction(sig, &prev, std::ptr::null_mut());
+                }
             }
         }
     }
