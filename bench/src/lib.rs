@@ -10,6 +10,7 @@
 //! - [`recorder`]: the MCAP recorder behind a lock-free ring; [`export`]: candump export.
 //! - [`slurm`]: Slurm job arrays for `bench sweep --executor slurm` (sbatch, squeue, scancel).
 //! - [`summary`], [`stats`], [`metrics`], [`busload`]: what a run measured.
+//! - [`sweep`]: sweeps and Monte Carlo campaigns over a scenario (`bench sweep`).
 pub mod busload;
 pub mod canopen_cli;
 pub mod cli;
@@ -30,6 +31,7 @@ pub mod scenario;
 pub mod slurm;
 pub mod stats;
 pub mod summary;
+pub mod sweep;
 
 use thiserror::Error;
 
