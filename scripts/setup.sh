@@ -5,8 +5,9 @@
 # qemu and friends for the kernel-vcan guest. PyPI: the outside peers the
 # tests check against (python-can, cantools, mcap, msgpack; numpy and scipy
 # for the FRF cross-check, python-control for the robust-design checks). fontconfig/freetype and DejaVu: text in the Bode plots.
+# slurmctld, slurmd, slurm-client, munge: the one-node Slurm cluster of tests/slurm/cluster.sh (docs/slurm.md).
 set -euo pipefail
-APT_PKGS=(libopenblas-dev libgfortran-12-dev pkg-config rt-tests can-utils qemu-system-x86 busybox-static kmod cpio iproute2 gcc libfontconfig1-dev libfreetype-dev fonts-dejavu-core)
+APT_PKGS=(libopenblas-dev libgfortran-12-dev pkg-config rt-tests can-utils qemu-system-x86 busybox-static kmod cpio iproute2 gcc libfontconfig1-dev libfreetype-dev fonts-dejavu-core slurmctld slurmd slurm-client munge)
 missing=()
 for p in "${APT_PKGS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -14,6 +14,14 @@ step "cargo fmt --check"
 cargo fmt --all -- --check
 step "cargo clippy -D warnings"
 cargo clippy --workspace --all-targets -q -- -D warnings
+step "one-node Slurm cluster for the Slurm executor's tests (tests/slurm/cluster.sh; docs/slurm.md)"
+if [ "$(id -u)" -eq 0 ]; then
+  eval "$(tests/slurm/cluster.sh up)"   # exports SLURM_CONF
+  export HILBENCH_SLURM=1
+  trap 'tests/slurm/cluster.sh down || true' EXIT
+else
+  echo "not root: no Slurm cluster; the Slurm tests skip (they say so)"
+fi
 step "cargo test (workspace, release: the whole-bench tests time real 1 kHz runs)"
 # One test at a time: whole-bench tests run real 1 kHz processes, and the
 # transports' timing tests measure wall-clock latency, on the 2 cores.

@@ -84,7 +84,10 @@ start_munge() {
   chown munge:munge /run/munge /var/lib/munge /var/log/munge
   chmod 0755 /run/munge
   [ -f /etc/munge/munge.key ] || die "/etc/munge/munge.key missing (reinstall the munge package)"
-  runuser -u munge -- /usr/sbin/munged --pid-file="$D/munged.pid" --force
+  # The PID file in a folder the munge user may write (munged drops no privileges).
+  mkdir -p "$D/munge"
+  chown munge:munge "$D/munge"
+  runuser -u munge -- /usr/sbin/munged --pid-file="$D/munge/munged.pid" --force
   for _ in $(seq 50); do
     munge -n 2>/dev/null | unmunge >/dev/null 2>&1 && return 0
     sleep 0.1
@@ -140,9 +143,10 @@ down() {
       kill "$(cat "$D/$f.pid")" 2>/dev/null || true
     fi
   done
-  if alive "$D/munged.pid"; then
-    kill "$(cat "$D/munged.pid")" 2>/dev/null || true
-    for _ in $(seq 50); do alive "$D/munged.pid" || break; sleep 0.1; done
+  # munged only if this script started it (its PID file is ours).
+  if alive "$D/munge/munged.pid"; then
+    kill "$(cat "$D/munge/munged.pid")" 2>/dev/null || true
+    for _ in $(seq 50); do alive "$D/munge/munged.pid" || break; sleep 0.1; done
   fi
   rm -rf "$D"
   log "down"
