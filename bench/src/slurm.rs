@@ -459,9 +459,15 @@ pub fn check_reachable_in(path: Option<&std::ffi::OsStr>) -> Result<(), SlurmErr
         .map_err(|e| unreachable("scontrol ping", e.to_string()))?;
     let text = String::from_utf8_lossy(&out.stdout);
     if !out.status.success() || !text.contains("is UP") {
+        // Without the `*** RESTORE SLURMCTLD DAEMON TO SERVICE ***` banner.
+        let said: String = text
+            .lines()
+            .filter(|l| !l.trim_start().starts_with('*'))
+            .collect::<Vec<_>>()
+            .join(" ");
         return Err(unreachable(
             "scontrol ping",
-            one_line(&format!("{text} {}", String::from_utf8_lossy(&out.stderr))),
+            one_line(&format!("{said} {}", String::from_utf8_lossy(&out.stderr))),
         ));
     }
     let out = Command::new(&found[4])

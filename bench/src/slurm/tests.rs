@@ -258,14 +258,21 @@ fn not_reachable_names_what_was_tried_and_suggests_local() {
     fake_tools(
         dir.path(),
         &[
-            ("scontrol", "Slurmctld(primary) at vm is DOWN", 1),
+            (
+                "scontrol",
+                "Slurmctld(primary) at vm is DOWN\n***\n** RESTORE SLURMCTLD DAEMON TO SERVICE **",
+                1,
+            ),
             ("sinfo", "vm idle", 0),
         ],
     );
     let e = check_reachable_in(Some(dir.path().as_os_str())).expect_err("down");
     let m = e.to_string();
     assert!(
-        m.contains("`scontrol ping`") && m.contains("is DOWN") && m.contains("--executor local"),
+        m.contains("`scontrol ping`")
+            && m.contains("is DOWN")
+            && !m.contains("RESTORE")
+            && m.contains("--executor local"),
         "{m}"
     );
     // Controller up, no nodes.
