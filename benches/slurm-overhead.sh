@@ -15,9 +15,12 @@
 # projection for CAMPAIGN points (default 200) on N nodes of c cores:
 #   T(N) = L + ceil(CAMPAIGN / (N c)) * (t_p + o)
 # (points independent and alike, nodes like this one, scheduler throughput not the
-# limit: o was measured with c tasks at a time, not N c).
-# BENCH (default target/release/bench or $CARGO_TARGET_DIR/release/bench), NODES
-# ("1 4 16 64"), CAMPAIGN (200) override.
+# limit: o was measured with c tasks at a time, not N c). On the test cluster
+# slurmctld refills freed CPUs on its 1 s background tick, so o is the round-up of
+# a point's time to the next second: large for sub-second points, nil for long ones.
+# T_local and T_slurm are medians of REPEAT (3) alternating runs. BENCH (default
+# target/release/bench or $CARGO_TARGET_DIR/release/bench), NODES ("1 4 16 64"),
+# CAMPAIGN (200), REPEAT override.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BENCH="${BENCH:-${CARGO_TARGET_DIR:-target}/release/bench}"
@@ -27,6 +30,7 @@ SWEEP="${1:-fin-servo-gains}"
 SETS=("$@")
 NODES="${NODES:-1 4 16 64}"
 CAMPAIGN="${CAMPAIGN:-200}"
+REPEAT="${REPEAT:-3}"
 scontrol ping >/dev/null || { echo "no Slurm controller answers (tests/slurm/cluster.sh up)" >&2; exit 2; }
 C="$(sinfo -h -o %c | head -n1 | tr -d '+')"
 W="$(mktemp -d /tmp/hilbench-slurm-overhead.XXXXXX)"
@@ -47,11 +51,20 @@ run_sweep() { # executor out
   [ "$rc" -le 1 ] || { echo "bench sweep --executor $1 failed ($rc):" >&2; tail -20 "$2.log" >&2; exit 2; }
 }
 
-t0=$(now); run_sweep local "$W/local"; t1=$(now)
-T_LOCAL=$(python3 -c "print($t1 - $t0)")
+# REPEAT rounds, alternating which executor goes first; medians (the machine may be shared).
+TL=(); TS=()
+for r in $(seq "$REPEAT"); do
+  for ex in $( [ $((r % 2)) -eq 1 ] && echo "local slurm" || echo "slurm local"); do
+    rm -rf "$W/$ex"
+    t0=$(now); run_sweep "$ex" "$W/$ex"; t1=$(now)
+    d=$(python3 -c "print(f'{$t1 - $t0:.2f}')")
+    if [ "$ex" = local ]; then TL+=("$d"); else TS+=("$d"); fi
+  done
+done
+med() { python3 -c "import statistics,sys; print(statistics.median(map(float, sys.argv[1:])))" "$@"; }
+T_LOCAL=$(med "${TL[@]}"); T_SLURM=$(med "${TS[@]}")
+echo "wall times local: ${TL[*]} s; slurm: ${TS[*]} s (medians used)"
 P=$(python3 -c "import json,sys; print(len(json.load(open(sys.argv[1]))['rows']))" "$W/local/sweep.json")
-t0=$(now); run_sweep slurm "$W/slurm"; t1=$(now)
-T_SLURM=$(python3 -c "print($t1 - $t0)")
 
 t0=$(now); id=$(sbatch --parsable --wrap=true -o /dev/null); wait_job "$id"; t1=$(now)
 L=$(python3 -c "print($t1 - $t0)")
@@ -70,7 +83,9 @@ print(f"sweep {sweep}: {P} points, node of {c} CPUs")
 print(f"  local  (--jobs {c}): {t_local:7.2f} s  = {t_p:.3f} core-s a point, {3600 * P / t_local:.0f} points/h")
 print(f"  slurm  (one array): {t_slurm:7.2f} s  = {3600 * P / t_slurm:.0f} points/h; ratio slurm/local {t_slurm / t_local:.2f}")
 print(f"  overhead per point on Slurm: o = (T_slurm - T_local) * c / P = {o:.3f} s")
+rounds = math.ceil(P / c)
 print(f"  Slurm alone: one no-op task L = {L:.2f} s submit-to-done; a {P}-task no-op array {t_noop:.2f} s, o0 = {o0:.3f} s a task")
+print(f"    = a round of {c} tasks every {(t_noop - L) / max(rounds - 1, 1):.2f} s (slurmctld refills freed CPUs on its scheduling passes, not at once)")
 print(f"projection, {campaign} points like these, T(N) = L + ceil({campaign} / (N*{c})) * (t_p + o):")
 for n in nodes:
     t = L + math.ceil(campaign / (n * c)) * (t_p + o)
