@@ -688,3 +688,127 @@ pub fn draw_value(seed: u64, draw: usize, key: &str, d: Dist) -> f64 {
         },
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::file::{LoadedSweep, SweepFile};
+
+    fn plan(text: &str, sets: &[(&str, &str)]) -> Result<Plan, SweepError> {
+        let file: SweepFile = toml::from_str(text).map_err(|e| SweepError::Input(e.to_string()))?;
+        let sets: Vec<(String, String)> = sets
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        Plan::new(
+            LoadedSweep {
+                file,
+                path: "test.toml".into(),
+            },
+            &sets,
+        )
+    }
+
+    const GRID: &str = r#"
+name = "t"
+scenario = "fin-servo"
+seed = 3
+draws = 3
+[[param]]
+key = "controller.params.kp"
+grid = { start = 0.1, stop = 0.3, step = 0.1 }
+[[param]]
+key = "fault"
+values = ["none", "drop:p=0.01"]
+[[param]]
+key = "emulator.servo.zeta"
+random = { dist = "normal_rel", pct = 10.0 }
+"#;
+
+    #[test]
+    fn points_are_the_product_first_axis_slowest_draw_fastest() {
+        let p = plan(GRID, &[]).unwrap();
+        assert_eq!(p.n_points, 3 * 2 * 3);
+        let kp = |i| p.point_params(i).unwrap()[0].1.as_float().unwrap();
+        let fault = |i| {
+            p.point_params(i).unwrap()[1]
+                .1
+                .as_str()
+                .unwrap()
+                .to_string()
+        };
+        let zeta = |i| p.point_params(i).unwrap()[2].1.as_float().unwrap();
+        assert_eq!((kp(0), kp(6), kp(17)), (0.1, 0.2, 0.3));
+        assert_eq!(
+            (fault(0).as_str(), fault(3).as_str()),
+            ("none", "drop:p=0.01")
+        );
+        // Common random numbers: same draw index, same value across the grid.
+        assert_eq!(zeta(1), zeta(1 + 3 * 5));
+        assert_ne!(zeta(0), zeta(1));
+        assert_eq!(p.draw_of(16), Some(1));
+        // The fault reached the run options; the scale reached the scenario text.
+        let s = p.setup(4).unwrap();
+        assert_eq!(s.run.faults.len(), 1);
+        let t: toml::Table = toml::from_str(&s.scenario_text).unwrap();
+        assert_eq!(t["emulator"]["servo"]["zeta"].as_float(), Some(zeta(4)));
+        // --set draws changes the count; a varied key cannot be fixed.
+        assert_eq!(plan(GRID, &[("draws", "5")]).unwrap().n_points, 30);
+        assert!(plan(GRID, &[("fault", "none")]).is_err());
+    }
+
+    #[test]
+    fn draws_follow_their_distribution() {
+        let n = 4000;
+        let u: Vec<f64> = (0..n)
+            .map(|d| draw_value(1, d, "k", Dist::Uniform { lo: 0.75, hi: 1.25 }))
+            .collect();
+        assert!(u.iter().all(|x| (0.75..1.25).contains(x)));
+        let mean = u.iter().sum::<f64>() / n as f64;
+        // σ of the mean of U(0.75, 1.25): 0.5/√12/√4000 = 0.0023; 4σ.
+        assert!((mean - 1.0).abs() < 0.0092, "{mean}");
+        let g: Vec<f64> = (0..n)
+            .map(|d| draw_value(1, d, "k", Dist::Normal { mean: 2.0, sd: 0.5 }))
+            .collect();
+        let m = g.iter().sum::<f64>() / n as f64;
+        let sd = (g.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+        assert!((m - 2.0).abs() < 4.0 * 0.5 / (n as f64).sqrt(), "{m}");
+        // σ of the sample sd ≈ sd/√(2n) = 0.0056; 4σ.
+        assert!((sd - 0.5).abs() < 0.023, "{sd}");
+        // Another key, another stream.
+        assert_ne!(
+            draw_value(1, 0, "a", Dist::Uniform { lo: 0.0, hi: 1.0 }),
+            draw_value(1, 0, "b", Dist::Uniform { lo: 0.0, hi: 1.0 })
+        );
+    }
+
+    #[test]
+    fn array_entries_and_types_are_checked() {
+        let one = |key: &str, v: &str| {
+            plan(
+                &format!("name = \"t\"\nscenario = \"mivida\"\n[[param]]\nkey = \"{key}\"\nvalues = [{v}]\n"),
+                &[],
+            )
+        };
+        assert!(one("emulator.pmas.0.resonance_hz", "26.0").is_ok());
+        let e = one("emulator.pmas.9.resonance_hz", "26.0")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("array of 6 entries"), "{e}");
+        let e = one("emulator.pmas.0.resonanse_hz", "26.0")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("resonance_hz") && e.contains("`emulator.pmas.0`"),
+            "{e}"
+        );
+        let e = one("emulator.shaker", "1.0").unwrap_err().to_string();
+        assert!(e.contains("is a table") && e.contains("amplitude_n"), "{e}");
+        // An integer for a float is taken.
+        assert!(one("emulator.shaker.amplitude_n", "20").is_ok());
+        let e = one("emulator.shaker.amplitude_n", "true")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("float") && e.contains("boolean"), "{e}");
+    }
+}
