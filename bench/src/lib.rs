@@ -8,7 +8,9 @@
 //! - [`identify`]: the FRF identification experiment (`bench identify`).
 //! - [`lpv_experiment`], [`lpv_report`]: the MIVIDA LPV experiments (`bench run mivida-fixed --controller …`) and their HTML report.
 //! - [`recorder`]: the MCAP recorder behind a lock-free ring; [`export`]: candump export.
+//! - [`slurm`]: Slurm job arrays for `bench sweep --executor slurm` (sbatch, squeue, scancel).
 //! - [`summary`], [`stats`], [`metrics`], [`busload`]: what a run measured.
+//! - [`sweep`]: sweeps and Monte Carlo campaigns over a scenario (`bench sweep`).
 pub mod busload;
 pub mod canopen_cli;
 pub mod cli;
@@ -27,9 +29,11 @@ pub mod rt;
 pub mod run;
 pub mod runner;
 pub mod scenario;
+pub mod slurm;
 pub mod stats;
 pub mod summary;
 pub mod svg_plot;
+pub mod sweep;
 
 use thiserror::Error;
 
