@@ -833,6 +833,9 @@ fn states(job_id: u64, wanted: &[usize]) -> Result<BTreeMap<usize, TaskOutcome>,
     })
 }
 
+/// How long polling goes on through failing `squeue` calls before giving up.
+const SQUEUE_PATIENCE: Duration = Duration::from_secs(60);
+
 /// Wait for `job_id` until every wanted index is final, the timeout, or a signal.
 fn wait(
     job_id: u64,
@@ -843,6 +846,7 @@ fn wait(
 ) -> Result<(BTreeMap<usize, TaskOutcome>, Stop), SlurmError> {
     let tick = opts.poll_interval.max(Duration::from_millis(10));
     let mut unseen_polls = 0u32;
+    let mut last_ok = Instant::now();
     let stop = loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
             break Stop::Interrupted;
@@ -860,15 +864,29 @@ fn wait(
                     detail: e.to_string(),
                 })?
                 .is_some(),
-            None => {
-                let map = states(job_id, wanted)?;
-                if map.is_empty() {
-                    unseen_polls += 1;
+            None => match states(job_id, wanted) {
+                Ok(map) => {
+                    last_ok = Instant::now();
+                    if map.is_empty() {
+                        unseen_polls += 1;
+                    }
+                    // Every index final; or the job vanished for good (purged, no accounting).
+                    (map.len() == wanted.len() && map.values().all(|t| t.state.is_final()))
+                        || unseen_polls > 20
                 }
-                // Every index final; or the job vanished for good (purged, no accounting).
-                (map.len() == wanted.len() && map.values().all(|t| t.state.is_final()))
-                    || unseen_polls > 20
-            }
+                // A busy controller times out now and then: keep polling for a while.
+                // The array is not cancelled: it may well be running fine.
+                Err(e) if last_ok.elapsed() >= SQUEUE_PATIENCE => {
+                    return Err(SlurmError::Command {
+                        command: format!("squeue --jobs={job_id}"),
+                        detail: format!(
+                            "no answer for {SQUEUE_PATIENCE:?} ({e}); job {job_id} was left \
+                             as it is (scancel {job_id} to stop it)"
+                        ),
+                    })
+                }
+                Err(_) => false,
+            },
         };
         if done {
             break Stop::Done;
