@@ -148,8 +148,32 @@ fn cia402_driver(
         .node_id
         .ok_or_else(|| bad("profile = \"cia402\" needs node_id".into()))?;
     let drv = Cia402VelocityDriver::new(&d.name, role, id, d.heartbeat_timeout_ms.unwrap_or(0))
-        .map_err(bad)?;
+        .map_err(bad)?
+        .with_startup(drive_eds(sc)?, startup_config(d, 9));
     Ok(Box::new(drv))
+}
+
+/// The EDS of the CiA 402 drives (`eds/hilbench-drive.eds`, built in).
+fn drive_eds(sc: &LoadedScenario) -> Result<drivers::canopen::Eds, BenchError> {
+    drivers::canopen::Eds::parse(
+        plant_emulators::canopen::DRIVE_EDS,
+        "eds/hilbench-drive.eds",
+    )
+    .map_err(|e| BenchError::Scenario(format!("{}: {e}", sc.origin)))
+}
+
+/// A `cia402` device's start-up: its boot-up timeout from the scenario, the
+/// mode of operation of its kind (8 CSP, 9 CSV).
+fn startup_config(
+    d: &crate::scenario::DeviceDecl,
+    mode: i8,
+) -> drivers::canopen::startup::StartupConfig {
+    let dflt = drivers::canopen::startup::StartupConfig::default();
+    drivers::canopen::startup::StartupConfig {
+        boot_timeout_ms: d.boot_timeout_ms.unwrap_or(dflt.boot_timeout_ms),
+        mode,
+        ..dflt
+    }
 }
 
 /// The calibration file of device `name`, loaded and checked (three axes, a

@@ -817,6 +817,10 @@ async fn run_inner(
             );
         }
         summary.realtime = r.rt.clone();
+        for e in &r.stop_errors {
+            eprintln!("warning: shutdown: {e}");
+        }
+        summary.stop_errors = r.stop_errors.clone();
         for w in &r.rt.warnings {
             eprintln!("warning: {w}");
         }

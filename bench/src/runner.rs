@@ -210,6 +210,8 @@ pub struct ControllerReport {
     pub t0_ns: u64,
     /// What the controller accumulated on line ([`Controller::metrics`]).
     pub controller_metrics: Vec<(&'static str, f64)>,
+    /// Drivers whose lifecycle stop failed (e.g. a drive not at rest after its quick stop).
+    pub stop_errors: Vec<String>,
 }
 
 impl ControllerSide {
@@ -322,11 +324,22 @@ impl ControllerSide {
         let mut alarm = false;
         let mut alarms = 0u64;
         let mut sync_counter: u8 = 0;
+        // Driver lifecycle start (off the hot path: NMT start-up, SDO, power-up).
+        // A failure names the device; the drivers started before it are stopped
+        // again (quick stop), so no device is left running.
+        {
+            let bus: &mut dyn CanBus = &mut *self.bus;
+            drivers::devices::start_all(&mut self.drivers, bus)
+                .map_err(|e| crate::BenchError::Config(format!("start-up: {e}")))?;
+        }
         self.controller.start();
 
+        // A start-up that took longer than the margin before t = 0 moves t = 0
+        // (the cycle never starts behind its own deadlines).
         let t0 = self
             .t0_ns
-            .unwrap_or_else(|| self.bus.now_ns() + 2 * self.period_ns);
+            .unwrap_or(0)
+            .max(self.bus.now_ns() + 2 * self.period_ns);
         let wall_off = self.bus.wall_ns() as i64 - self.bus.now_ns() as i64;
         for k in 0..self.cycles {
             if self.stop.load(Ordering::Relaxed) {
@@ -538,6 +551,14 @@ impl ControllerSide {
         // time nothing moves unless a port advances the clock).
         let t_end = self.bus.now_ns() + self.period_ns;
         self.bus.sleep_until(t_end);
+        // Driver lifecycle stop (e.g. CiA 402 quick stop confirmed at rest).
+        let mut stop_errors = Vec::new();
+        for d in self.drivers.iter_mut() {
+            let bus: &mut dyn CanBus = &mut *self.bus;
+            if let Err(e) = d.stop(bus) {
+                stop_errors.push(e.to_string());
+            }
+        }
         self.drain_faults(wall_off);
         self.controller.stop();
         let health = self
@@ -554,6 +575,7 @@ impl ControllerSide {
             health,
             t0_ns: t0,
             controller_metrics: self.controller.metrics(),
+            stop_errors,
         })
     }
 
@@ -715,7 +737,7 @@ impl EmulatorEvents for plant_emulators::robot::RobotWorld {
 impl Emulator for plant_emulators::robot::RobotWorld {
     fn counters(&self) -> Vec<(&'static str, u64)> {
         let st = self.stats();
-        vec![
+        let mut v = vec![
             ("commands_ok", st.commands_ok),
             ("crc_errors", st.crc_errors),
             ("counter_errors", st.counter_errors),
@@ -723,7 +745,27 @@ impl Emulator for plant_emulators::robot::RobotWorld {
             ("watchdog_trips", st.watchdog_trips),
             ("syncs", st.syncs),
             ("steer_stop_steps", st.steer_stop_steps),
-        ]
+        ];
+        // CiA 402 drives: where each ended (statusword bits of its state, |rate| in mrad/s).
+        if let Some(c) = self.canopen_drives() {
+            for (dev, state, rate) in [
+                (
+                    "drive",
+                    "cia402_drive_state_bits",
+                    "cia402_drive_rate_abs_mradps",
+                ),
+                (
+                    "steer",
+                    "cia402_steer_state_bits",
+                    "cia402_steer_rate_abs_mradps",
+                ),
+            ] {
+                let d = if dev == "drive" { &c.drive } else { &c.steer };
+                v.push((state, u64::from(d.app().state().statusword_bits())));
+                v.push((rate, (d.app().rate_radps().abs() * 1e3).round() as u64));
+            }
+        }
+        v
     }
 }
 

@@ -127,6 +127,10 @@ pub struct DeviceDecl {
     /// CANopen heartbeat consumer time, ms (0: not watched), of a `cia402` device.
     #[serde(default)]
     pub heartbeat_timeout_ms: Option<u64>,
+    /// How long the master waits for a `cia402` device's boot-up after NMT
+    /// reset communication at start-up, ms (default 2000).
+    #[serde(default)]
+    pub boot_timeout_ms: Option<u64>,
 }
 
 /// The bus the scenario runs on (the backend is chosen on the command line).

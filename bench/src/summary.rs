@@ -121,6 +121,10 @@ pub struct Summary {
     /// the file was finished and the actuators commanded safe), `record_error`
     /// (the recorder could not write: stopped rather than run unrecorded).
     pub stopped: String,
+    /// Device drivers whose lifecycle stop failed (a CiA 402 drive not at
+    /// rest after its quick stop, a node that stopped answering); empty in a
+    /// clean run.
+    pub stop_errors: Vec<String>,
     /// Faults the fault layer injected, per `KIND` (from the scenario's
     /// `[[faults]]` and `--fault`); each one is also on `/bench/faults` in the record.
     pub faults_injected: BTreeMap<String, u64>,

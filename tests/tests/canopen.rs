@@ -334,3 +334,92 @@ fn robot_canopen_tracks_as_the_private_protocol_does() {
         "{t}"
     );
 }
+
+/// `bench run robot-canopen --side emulators --bus udp` serves the robot's
+/// devices alone; python `canopen` is the whole master (NMT reset and start,
+/// SDO of 0x1000 / 0x1018, PDOs read over SDO, SYNC and RPDOs every 5 ms,
+/// `BaseNode402` to operation enabled, a CSV target on the drive wheel). The
+/// emulator side needs no bench controller: nothing trips while the outside
+/// master drives it, and the record's end state is the one it left.
+#[test]
+fn python_canopen_masters_bench_side_emulators_over_udp() {
+    if !common::require_python(&["canopen", "can"]) {
+        return;
+    }
+    let (group, port) = common::unique_udp(84);
+    let bus = format!("udp:{group}:{port}");
+    let d = tempfile::tempdir().expect("tempdir");
+    let out_dir = d.path().join("emu");
+    let child = Command::new(common::bench_bin())
+        .args([
+            "run",
+            "robot-canopen",
+            "--side",
+            "emulators",
+            "--bus",
+            &bus,
+            "--duration",
+            "7",
+            "--quiet",
+            "--out",
+            out_dir.to_str().unwrap_or_default(),
+        ])
+        .current_dir(common::root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("bench runs");
+    let eds = common::root().join("eds/hilbench-drive.eds");
+    let py = Command::new("python3")
+        .arg(common::root().join("tests/python/canopen_outside_master.py"))
+        .arg(&eds)
+        .arg(&group)
+        .arg(port.to_string())
+        .output()
+        .expect("python3 runs");
+    let bench_out = child.wait_with_output().expect("bench exits");
+    let text = common::text(&py);
+    assert!(
+        py.status.success(),
+        "{text}\nbench: {}",
+        common::text(&bench_out)
+    );
+    assert!(bench_out.status.success(), "{}", common::text(&bench_out));
+    let line = String::from_utf8_lossy(&py.stdout);
+    let r: serde_json::Value = serde_json::from_str(line.trim()).expect("JSON from the master");
+    eprintln!("python canopen as outside master: {r}");
+    for n in ["1", "2"] {
+        assert_eq!(r["after_reset"][n], "PRE-OPERATIONAL", "{r}");
+        assert_eq!(r["nmt"][n], "OPERATIONAL", "{r}");
+        assert_eq!(r[format!("device_type_{n}")], "92010200", "{r}");
+        assert_eq!(r[format!("identity_{n}")][1], 0x402, "{r}");
+        assert_eq!(r[format!("op_mode_{n}")], "CYCLIC SYNCHRONOUS VELOCITY");
+        assert_eq!(r[format!("state_{n}")], "OPERATION ENABLED");
+        assert_eq!(r["state_after"][n], "OPERATION ENABLED", "{r}");
+        assert_eq!(r["final_state"][n], "SWITCH ON DISABLED", "{r}");
+    }
+    // 3 rad/s on the drive wheel (τ = 10 ms), 0.8 s later: within 1 %.
+    let target = r["target"].as_f64().unwrap_or(0.0);
+    for key in ["velocity_tpdo", "velocity_sdo"] {
+        let v = r[key].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            (v - target).abs() <= 0.01 * target,
+            "{key} = {v}, target {target}"
+        );
+    }
+    assert_eq!(r["steer_velocity_sdo"], 0, "{r}");
+    let s = common::summary(&out_dir);
+    assert_eq!(s["side"], "emulators");
+    assert_eq!(s["emulator"]["watchdog_trips"], 0, "{}", s["emulator"]);
+    // The drives ended where the outside master left them (switch on disabled).
+    assert_eq!(
+        s["emulator"]["cia402_drive_state_bits"], 0x40,
+        "{}",
+        s["emulator"]
+    );
+    assert_eq!(
+        s["emulator"]["cia402_steer_state_bits"], 0x40,
+        "{}",
+        s["emulator"]
+    );
+}

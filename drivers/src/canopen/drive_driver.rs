@@ -9,15 +9,25 @@
 //! PDO layout (the EDS defaults, `eds/hilbench-drive.eds`): TPDO1 =
 //! statusword + position actual (counts), TPDO2 = velocity actual (mrad/s) +
 //! torque actual + modes display; RPDO1 = controlword + target velocity
-//! (mrad/s). The power-up sequence to operation enabled runs in the cycle,
+//! (mrad/s), RPDO2 = target position + mode. With a start-up configuration
+//! ([`Cia402VelocityDriver::with_startup`]) the driver's lifecycle `start`
+//! (before the first cycle) does the NMT start-up of its node
+//! ([`super::startup::start_drive`]: reset communication, boot-up wait, the
+//! PDOs above written over SDO from the EDS, mode, NMT start, power-up to
+//! operation enabled) and `stop` (after the last cycle) the quick stop,
+//! confirmed over SDO ([`super::startup::quick_stop_drive`]). In the cycle a
+//! drive that left operation enabled (fault reset, re-enable) is brought back
 //! one CiA 402 transition per SYNC ([`power_up_step`]); disabling, a missing
 //! or non-finite command, or the safe commands send quick stop. A heartbeat
 //! older than the consumer time counts the cycle as stale (the runner's
 //! stale-data rule then puts the bench in its safe state).
 
 use super::cia402::{power_up_step, Command, State, SW_INTERNAL_LIMIT};
+use super::eds::Eds;
+use super::startup::{quick_stop_drive, start_drive, DriveReport, StartupConfig};
 use super::{HEARTBEAT_BASE, SDO_RX_BASE};
-use crate::devices::{DeviceDriver, DriverHealth, RxOutcome};
+use crate::bus::CanBus;
+use crate::devices::{DeviceDriver, DriverHealth, LifecycleError, RxOutcome};
 use crate::frame::{CanFrame, RxFrame};
 use crate::node::Outbox;
 use crate::protocol::ProtocolError;
@@ -71,6 +81,9 @@ struct Link {
     heartbeat_timeout_ns: u64,
     last_heartbeat_ns: Option<u64>,
     now_ns: u64,
+    startup: Option<(Eds, StartupConfig)>,
+    started: Option<DriveReport>,
+    stopped: Option<DriveReport>,
 }
 
 impl Link {
@@ -92,7 +105,43 @@ impl Link {
             heartbeat_timeout_ns: heartbeat_timeout_ms * 1_000_000,
             last_heartbeat_ns: None,
             now_ns: 0,
+            startup: None,
+            started: None,
+            stopped: None,
         })
+    }
+
+    /// Lifecycle start: the NMT start-up and power-up of the node.
+    fn start(&mut self, name: &str, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
+        let Some((eds, cfg)) = &self.startup else {
+            return Ok(());
+        };
+        let r = start_drive(bus, eds, self.node_id, cfg).map_err(|reason| LifecycleError {
+            device: name.to_string(),
+            reason,
+        })?;
+        self.statusword = r.statusword;
+        self.state = r.state;
+        self.last_cw = Command::SwitchOnEnable.controlword();
+        self.last_heartbeat_ns = None;
+        self.now_ns = bus.now_ns();
+        self.started = Some(r);
+        Ok(())
+    }
+
+    /// Lifecycle stop: quick stop, confirmed at rest.
+    fn stop(&mut self, name: &str, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
+        let Some((_, cfg)) = &self.startup else {
+            return Ok(());
+        };
+        let r = quick_stop_drive(bus, self.node_id, cfg).map_err(|reason| LifecycleError {
+            device: name.to_string(),
+            reason,
+        })?;
+        self.statusword = r.statusword;
+        self.state = r.state;
+        self.stopped = Some(r);
+        Ok(())
     }
 
     fn begin_cycle(&mut self) {
@@ -177,16 +226,6 @@ impl Link {
         self.last_cw
     }
 
-    /// NMT start for this node while its TPDOs have not been heard: the
-    /// start-up of a drive that booted into pre-operational.
-    fn start_if_silent(&self, out: &mut Outbox) {
-        if self.state.is_none() {
-            if let Ok(f) = CanFrame::new(super::NMT_COB_ID, &[0x01, self.node_id]) {
-                out.push(f);
-            }
-        }
-    }
-
     fn controlword_inner(&self, enable: bool) -> u16 {
         match (enable, self.state) {
             (true, Some(s)) => {
@@ -259,6 +298,25 @@ impl Cia402VelocityDriver {
         self.link.state
     }
 
+    /// Start up over the bus in the lifecycle `start` (NMT reset
+    /// communication, boot-up, PDOs from `eds` over SDO, mode, NMT start,
+    /// power-up) and quick stop in `stop`; without it the driver expects a
+    /// drive already started and configured as the EDS defaults say.
+    pub fn with_startup(mut self, eds: Eds, cfg: StartupConfig) -> Self {
+        self.link.startup = Some((eds, cfg));
+        self
+    }
+
+    /// What the drive reported at the end of the lifecycle start (operation enabled).
+    pub fn start_report(&self) -> Option<DriveReport> {
+        self.link.started
+    }
+
+    /// What the drive reported at the end of the lifecycle stop (at rest).
+    pub fn stop_report(&self) -> Option<DriveReport> {
+        self.link.stopped
+    }
+
     /// The SDO request COB-ID of this drive (for start-up configuration).
     pub fn sdo_cob_id(&self) -> u32 {
         SDO_RX_BASE + u32::from(self.link.node_id)
@@ -308,7 +366,6 @@ impl DeviceDriver for Cia402VelocityDriver {
     fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
         let rate = commands.first().copied().unwrap_or(f64::NAN);
         let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && rate.is_finite();
-        self.link.start_if_silent(out);
         let cw = self.link.controlword(enable);
         let target = if enable { saturate_i32(rate * 1e3) } else { 0 };
         let mut d = [0u8; 6];
@@ -319,6 +376,12 @@ impl DeviceDriver for Cia402VelocityDriver {
     fn safe_commands(&self, commands: &mut [f64]) {
         put(commands, 0, 0.0);
         put(commands, 1, 0.0);
+    }
+    fn start(&mut self, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
+        self.link.start(&self.name, bus)
+    }
+    fn stop(&mut self, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
+        self.link.stop(&self.name, bus)
     }
 }
 
@@ -372,6 +435,27 @@ impl Cia402FinDriver {
     }
 }
 
+impl Cia402FinDriver {
+    /// Start up over the bus in the lifecycle `start` (NMT reset
+    /// communication, boot-up, PDOs from `eds` over SDO, mode, NMT start,
+    /// power-up) and quick stop in `stop`; without it the driver expects a
+    /// drive already started and configured as the EDS defaults say.
+    pub fn with_startup(mut self, eds: Eds, cfg: StartupConfig) -> Self {
+        self.link.startup = Some((eds, cfg));
+        self
+    }
+
+    /// What the drive reported at the end of the lifecycle start (operation enabled).
+    pub fn start_report(&self) -> Option<DriveReport> {
+        self.link.started
+    }
+
+    /// What the drive reported at the end of the lifecycle stop (at rest).
+    pub fn stop_report(&self) -> Option<DriveReport> {
+        self.link.stopped
+    }
+}
+
 impl DeviceDriver for Cia402FinDriver {
     fn name(&self) -> &str {
         &self.name
@@ -411,7 +495,6 @@ impl DeviceDriver for Cia402FinDriver {
     fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
         let angle = commands.first().copied().unwrap_or(f64::NAN);
         let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && angle.is_finite();
-        self.link.start_if_silent(out);
         let cw = self.link.controlword(enable);
         let mut d = [0u8; 6];
         d[..2].copy_from_slice(&cw.to_le_bytes());
@@ -427,5 +510,11 @@ impl DeviceDriver for Cia402FinDriver {
     fn safe_commands(&self, commands: &mut [f64]) {
         put(commands, 0, 0.0);
         put(commands, 1, 0.0);
+    }
+    fn start(&mut self, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
+        self.link.start(&self.name, bus)
+    }
+    fn stop(&mut self, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
+        self.link.stop(&self.name, bus)
     }
 }

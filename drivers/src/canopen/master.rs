@@ -114,6 +114,19 @@ impl<'a> Master<'a> {
         }
     }
 
+    /// The bus clock, ns.
+    pub fn now_ns(&self) -> u64 {
+        self.bus.now_ns()
+    }
+
+    /// Take (and note the heartbeats of) every frame until `deadline_ns`.
+    pub fn drain_until(&mut self, deadline_ns: u64) -> Result<(), MasterError> {
+        while let Some(rx) = self.bus.recv_until(deadline_ns)? {
+            self.note(&rx.frame);
+        }
+        Ok(())
+    }
+
     /// Send an NMT command to `node` (0: all nodes).
     pub fn nmt(&mut self, cmd: Nmt, node: u32) -> Result<(), MasterError> {
         let target = if node == 0 { 0 } else { Self::node(node)? };

@@ -12,13 +12,17 @@
 //!   names only the codes its own server sends);
 //! - [`cia402`]: the CiA 402 drive state machine;
 //! - [`master`]: the master's NMT, SDO, boot-up wait and scan (start-up and
-//!   tooling, not the cycle).
+//!   tooling, not the cycle);
+//! - [`startup`]: a CiA 402 drive's NMT start-up (reset, boot-up, PDOs from
+//!   the EDS over SDO, power-up) and quick stop, for the drivers' lifecycle
+//!   `start` / `stop`.
 pub mod abort;
 pub mod busload;
 pub mod cia402;
 pub mod drive_driver;
 pub mod eds;
 pub mod master;
+pub mod startup;
 
 pub use abort::{abort_name, ABORT_CODES};
 pub use eds::{Eds, EdsError, EdsVar};

@@ -10,6 +10,15 @@
 //! locks, logs or does I/O; slices shorter than the name lists are tolerated
 //! (missing slots are skipped, missing commands read as the safe value).
 //!
+//! The lifecycle around the cycle (as copper-rs's tasks have it: `start`
+//! before the first cycle, `process` the hot path, `stop` after the last):
+//! the runner calls [`DeviceDriver::start`] on every driver before the first
+//! cycle and [`DeviceDriver::stop`] after the last cycle's safe commands went
+//! out. Those two run off the hot path: they may block on the bus, allocate
+//! and use confirmed services (a CANopen master's NMT start-up, SDO, the
+//! CiA 402 power-up and quick stop). Drivers without a start-up (the private
+//! DBC devices) keep the default, which does nothing.
+//!
 //! Booleans in state and command slots are 0.0 (false) or 1.0 (true); a
 //! command counts as true when it is `>= 0.5`.
 
@@ -27,6 +36,7 @@ pub use mivida::{MividaAccelDriver, MividaPmaDriver};
 pub use robot::{RobotDriveDriver, RobotPoseDriver, RobotSteerDriver};
 pub use sync_master::SyncMaster;
 
+use crate::bus::CanBus;
 use crate::frame::RxFrame;
 use crate::node::Outbox;
 use crate::protocol::e2e::{CounterCheck, CounterStatus};
@@ -61,6 +71,17 @@ pub struct DriverHealth {
     pub length_errors: u64,
 }
 
+/// Why a driver's start-up or shutdown ([`DeviceDriver::start`],
+/// [`DeviceDriver::stop`]) failed: the device and what went wrong.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("device '{device}': {reason}")]
+pub struct LifecycleError {
+    /// The driver's instance name.
+    pub device: String,
+    /// What failed, naming the node, object or timeout.
+    pub reason: String,
+}
+
 /// A host-side driver for one device on the bus.
 pub trait DeviceDriver: Send {
     /// Instance name for the record and error messages (`"fin_servo"`).
@@ -83,6 +104,42 @@ pub trait DeviceDriver: Send {
     fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox);
     /// The commands that put the device in its safe state (e.g. fin enable off, zero angle).
     fn safe_commands(&self, commands: &mut [f64]);
+    /// Start-up before the first cycle, off the hot path: may block on `bus`,
+    /// allocate and use confirmed services (e.g. a CANopen master's NMT
+    /// start-up, PDO configuration over SDO and the CiA 402 power-up). The
+    /// default does nothing.
+    fn start(&mut self, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
+        let _ = bus;
+        Ok(())
+    }
+    /// Shutdown after the last cycle (its safe commands already sent), off
+    /// the hot path; also called on a driver whose start succeeded when a
+    /// later driver's start failed. E.g. a CiA 402 quick stop, confirmed
+    /// over SDO. The default does nothing.
+    fn stop(&mut self, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
+        let _ = bus;
+        Ok(())
+    }
+}
+
+/// The lifecycle start of every driver, in order, before the first cycle.
+/// When one fails, the drivers started before it are stopped again (their
+/// devices left safe, e.g. a CiA 402 quick stop) and its error is returned:
+/// the device and the reason (e.g. the node that never booted).
+pub fn start_all(
+    drivers: &mut [Box<dyn DeviceDriver>],
+    bus: &mut dyn CanBus,
+) -> Result<(), LifecycleError> {
+    for i in 0..drivers.len() {
+        if let Err(e) = drivers[i].start(bus) {
+            for d in drivers[..i].iter_mut() {
+                // Best effort: the first error is the one to report.
+                let _ = d.stop(bus);
+            }
+            return Err(e);
+        }
+    }
+    Ok(())
 }
 
 /// Freshness and error bookkeeping for one received E2E message stream,

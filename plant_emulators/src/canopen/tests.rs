@@ -112,7 +112,7 @@ fn nmt_transitions_and_reset_node() {
     let mut b = Bench::new();
     b.take();
     b.nmt(0x01);
-    assert_eq!(b.dev.nmt_state(), canopen_rs::NmtState::Operational);
+    assert_eq!(b.dev.nmt_state(), canopen_rs::nmt::NmtState::Operational);
     b.nmt(0x02);
     assert_eq!(b.dev.nmt_state(), canopen_rs::NmtState::Stopped);
     // Stopped: SDO is not served.
@@ -449,4 +449,245 @@ fn fin_driver_in_csp_follows_the_angle_command() {
     // Within one encoder count (2π/4096 rad) of 0.2 rad.
     assert!((state[0] - 0.2).abs() < 2.0e-3, "fin angle {}", state[0]);
     assert_eq!(state[3], 0.2, "echo");
+}
+
+/// An emulated drive shared with the test while a simulated bus hosts it;
+/// logs the SDO requests it receives (index, sub, first data byte).
+struct Shared {
+    dev: std::sync::Arc<std::sync::Mutex<CanopenDevice<Cia402Drive>>>,
+    sdo_log: std::sync::Arc<std::sync::Mutex<Vec<(u16, u8, u8, u32)>>>,
+}
+
+impl BusNode for Shared {
+    fn name(&self) -> &str {
+        "shared drive"
+    }
+    fn advance_to(&mut self, t_ns: u64, out: &mut Outbox) {
+        if let Ok(mut d) = self.dev.lock() {
+            d.advance_to(t_ns, out);
+        }
+    }
+    fn on_frame(&mut self, rx: &RxFrame, out: &mut Outbox) {
+        let f = &rx.frame;
+        if let Ok(mut d) = self.dev.lock() {
+            if f.id() == 0x600 + u32::from(d.node_id()) && f.len() == 8 {
+                let b = f.data();
+                let v = u32::from_le_bytes([b[4], b[5], b[6], b[7]]);
+                if let Ok(mut log) = self.sdo_log.lock() {
+                    log.push((u16::from_le_bytes([b[1], b[2]]), b[3], b[0], v));
+                }
+            }
+            d.on_frame(rx, out);
+        }
+    }
+    fn max_step_ns(&self) -> u64 {
+        1_000_000
+    }
+}
+
+type SharedDrive = std::sync::Arc<std::sync::Mutex<CanopenDevice<Cia402Drive>>>;
+type SdoLog = std::sync::Arc<std::sync::Mutex<Vec<(u16, u8, u8, u32)>>>;
+
+/// A simulated bus (1 Mbit/s, virtual time) hosting drive `node`.
+fn sim_with_drive(node: u32) -> (drivers::transport::sim::SimBus, SharedDrive, SdoLog) {
+    use drivers::transport::sim::{SimBus, SimBusConfig};
+    let mut cfg = SimBusConfig::default();
+    cfg.timing.bitrate_bps = 1_000_000;
+    let sim = SimBus::new(cfg);
+    let dev = std::sync::Arc::new(std::sync::Mutex::new(
+        drive_node("drive", node, params()).unwrap(),
+    ));
+    let log = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    sim.attach(Box::new(Shared {
+        dev: dev.clone(),
+        sdo_log: log.clone(),
+    }));
+    (sim, dev, log)
+}
+
+fn drive_eds() -> drivers::canopen::Eds {
+    drivers::canopen::Eds::parse(DRIVE_EDS, "eds/hilbench-drive.eds").unwrap()
+}
+
+/// The driver lifecycle's `start` does the NMT start-up over the bus (reset
+/// communication, boot-up, the four PDOs written over SDO in pre-operational
+/// with the CiA 301 disable / map / enable sequence, mode 9, NMT start,
+/// power-up to operation enabled over SDO), the cycle then follows a rate,
+/// and `stop` quick-stops it: the emulated drive itself ends in switch on
+/// disabled at rest.
+#[test]
+fn lifecycle_start_configures_and_stop_quick_stops_the_drive() {
+    use drivers::canopen::drive_driver::{Cia402VelocityDriver, MotorRole};
+    use drivers::canopen::startup::StartupConfig;
+    use drivers::devices::DeviceDriver;
+    use drivers::CanBus;
+    let (sim, dev, log) = sim_with_drive(ID);
+    let mut bus = sim.port("master");
+    let mut drv = Cia402VelocityDriver::new("drive", MotorRole::DriveWheel, ID, 300)
+        .unwrap()
+        .with_startup(drive_eds(), StartupConfig::default());
+    drv.start(&mut bus).expect("start-up");
+    let t_started_ms = bus.now_ns() as f64 * 1e-6;
+    {
+        let d = dev.lock().unwrap();
+        assert_eq!(d.nmt_state(), canopen_rs::nmt::NmtState::Operational);
+        assert_eq!(d.app().state(), State::OperationEnabled);
+        assert_eq!(
+            d.stats().boots,
+            2,
+            "power-on boot-up and the one after reset comm"
+        );
+    }
+    assert_eq!(
+        drv.start_report().and_then(|r| r.state),
+        Some(State::OperationEnabled)
+    );
+    let log_v = log.lock().unwrap().clone();
+    // Downloads (command 0x2F/0x2B/0x23) to every PDO parameter, and the mode.
+    for idx in [
+        0x1400, 0x1401, 0x1800, 0x1801, 0x1600, 0x1601, 0x1A00, 0x1A01,
+    ] {
+        assert!(
+            log_v
+                .iter()
+                .any(|(i, _, c, _)| *i == idx && c & 0xE0 == 0x20),
+            "no SDO download to {idx:04X}: {log_v:?}"
+        );
+    }
+    // The COB-ID is disabled (bit 31) before the mapping changes, enabled after.
+    let cob: Vec<u32> = log_v
+        .iter()
+        .filter(|(i, s, _, _)| *i == 0x1800 && *s == 1)
+        .map(|e| e.3)
+        .collect();
+    assert_eq!(cob, vec![0x8000_0185, 0x185]);
+    assert!(log_v.iter().any(|e| e.0 == 0x6060 && e.3 & 0xFF == 9));
+    assert!(log_v.iter().any(|e| e.0 == 0x6040 && e.3 == 0x0F));
+
+    // The cycle: SYNC + RPDO1 (enable, 8 rad/s) each ms, TPDOs into the slots.
+    let mut state = [0.0; 4];
+    let mut out = Outbox::new();
+    for k in 0..400u64 {
+        let t = bus.now_ns();
+        bus.send(&CanFrame::new(0x80, &[]).unwrap()).unwrap();
+        drv.begin_cycle();
+        while let Ok(Some(rx)) = bus.recv_until(t + 500_000) {
+            if drv.rx_ids().contains(&rx.frame.id()) {
+                drv.on_frame(&rx, &mut state).unwrap();
+            }
+        }
+        drv.end_rx();
+        drv.encode_commands(&[8.0, 1.0], &mut out);
+        for f in out.frames() {
+            bus.send(f).unwrap();
+        }
+        out.clear();
+        bus.sleep_until(t + 1_000_000);
+        if k == 0 {
+            assert_eq!(drv.drive_state(), Some(State::OperationEnabled));
+        }
+    }
+    assert!((state[1] - 8.0).abs() < 0.01, "wheel rate {}", state[1]);
+    drv.stop(&mut bus).expect("quick stop");
+    let d = dev.lock().unwrap();
+    let r = drv.stop_report().unwrap();
+    eprintln!(
+        "start-up took {t_started_ms:.1} ms of bus time; after stop: {:?}, {} mrad/s; emulated drive {:?} at {:.2e} rad/s",
+        r.state,
+        r.velocity_mradps,
+        d.app().state(),
+        d.app().rate_radps()
+    );
+    assert_eq!(d.app().state(), State::SwitchOnDisabled);
+    assert!(d.app().rate_radps().abs() < 1.0e-3);
+    assert_eq!(r.state, Some(State::SwitchOnDisabled));
+    assert!(r.velocity_mradps.abs() <= 1);
+    // The quick-stop controlword went out over SDO.
+    assert!(log
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|e| e.0 == 0x6040 && e.3 == 0x02));
+}
+
+/// A node that never boots: the lifecycle start names it, does not panic,
+/// and the drive started before it is quick-stopped again (left safe).
+#[test]
+fn node_that_never_boots_is_named_and_the_others_are_left_safe() {
+    use drivers::canopen::drive_driver::{Cia402VelocityDriver, MotorRole};
+    use drivers::canopen::startup::StartupConfig;
+    use drivers::devices::{start_all, DeviceDriver};
+    let (sim, dev, log) = sim_with_drive(ID);
+    let mut bus = sim.port("master");
+    let cfg = StartupConfig {
+        boot_timeout_ms: 200,
+        ..StartupConfig::default()
+    };
+    let mut drivers: Vec<Box<dyn DeviceDriver>> = vec![
+        Box::new(
+            Cia402VelocityDriver::new("drive", MotorRole::DriveWheel, ID, 300)
+                .unwrap()
+                .with_startup(drive_eds(), cfg),
+        ),
+        Box::new(
+            Cia402VelocityDriver::new("steer", MotorRole::Steering, 9, 300)
+                .unwrap()
+                .with_startup(drive_eds(), cfg),
+        ),
+    ];
+    let e = start_all(&mut drivers, &mut bus).unwrap_err();
+    assert_eq!(e.device, "steer");
+    assert!(
+        e.to_string()
+            .contains("no boot-up from node(s) [9] within 200 ms"),
+        "{e}"
+    );
+    // Node 5 was brought to operation enabled, then quick-stopped.
+    let l = log.lock().unwrap();
+    assert!(l.iter().any(|e| e.0 == 0x6040 && e.3 == 0x0F));
+    assert!(l.iter().any(|e| e.0 == 0x6040 && e.3 == 0x02));
+    let d = dev.lock().unwrap();
+    assert_eq!(d.app().state(), State::SwitchOnDisabled);
+}
+
+/// Bad input at start-up: a PDO layout longer than 8 bytes, or onto an
+/// object the EDS does not let be mapped, is refused before anything is
+/// sent, naming the EDS file, the PDO and the object.
+#[test]
+fn start_up_layout_checks_refuse_long_or_unmappable_mappings() {
+    use drivers::canopen::startup::{check_layout, PdoSpec, DRIVE_PDOS};
+    let eds = drive_eds();
+    assert_eq!(check_layout(&eds, DRIVE_PDOS), Ok(()));
+    let long = [PdoSpec {
+        name: "TPDO2",
+        comm: 0x1801,
+        map: 0x1A01,
+        entries: &[(0x606C, 0, 32), (0x6064, 0, 32), (0x6041, 0, 16)],
+    }];
+    let e = check_layout(&eds, &long).unwrap_err();
+    assert!(
+        e.contains("TPDO2 maps 80 bits, more than the 8 bytes"),
+        "{e}"
+    );
+    let unmappable = [PdoSpec {
+        name: "TPDO1",
+        comm: 0x1800,
+        map: 0x1A00,
+        entries: &[(0x1017, 0, 16)],
+    }];
+    let e = check_layout(&eds, &unmappable).unwrap_err();
+    assert!(
+        e.contains("eds/hilbench-drive.eds: TPDO1 maps object 1017sub0")
+            && e.contains("PDOMapping=0"),
+        "{e}"
+    );
+    let absent = [PdoSpec {
+        name: "RPDO1",
+        comm: 0x1400,
+        map: 0x1600,
+        entries: &[(0x2345, 0, 8)],
+    }];
+    assert!(check_layout(&eds, &absent)
+        .unwrap_err()
+        .contains("2345sub0, which the EDS lacks"));
 }

@@ -279,6 +279,11 @@ impl RobotWorld {
         self.car.pose
     }
     /// Counters.
+    /// The two CiA 402 drives, when the motors are CANopen drives.
+    pub fn canopen_drives(&self) -> Option<&CanopenMotors> {
+        self.canopen.as_deref()
+    }
+
     pub fn stats(&self) -> RobotStats {
         self.stats
     }
