@@ -42,6 +42,7 @@ pub fn drivers(sc: &LoadedScenario) -> Result<Vec<Box<dyn DeviceDriver>>, BenchE
             )));
         }
         match d.kind.as_str() {
+            "fin_servo" if d.profile.is_some() => v.push(cia402_fin_driver(sc, d)?),
             "fin_servo" => v.push(Box::new(FinServoDriver::new(&d.name))),
             "accelerometer" => v.push(Box::new(AccelerometerDriver::new(&d.name))),
             "mivida_accel" => {
@@ -107,10 +108,13 @@ pub fn bus_plan(
         .filter(|d| d.profile.as_deref() == Some("cia402"))
     {
         let n = d.node_id.unwrap_or(0);
+        // RPDO2 (target position + mode, 5 B) only for the CSP fin servo.
+        let rpdo2 = if d.kind == "fin_servo" { 1.0 } else { 0.0 };
         for (name, id, len, per_cycle) in [
             ("CANopen TPDO1", 0x180 + n, 6, 1.0),
             ("CANopen TPDO2", 0x280 + n, 7, 1.0),
             ("CANopen RPDO1", 0x200 + n, 6, 1.0),
+            ("CANopen RPDO2", 0x300 + n, 5, rpdo2),
             (
                 "CANopen heartbeat",
                 0x700 + n,
@@ -118,7 +122,7 @@ pub fn bus_plan(
                 1000.0 / (heartbeat_ms.max(1.0) * s.cycle_hz),
             ),
         ] {
-            if name != "CANopen heartbeat" || heartbeat_ms > 0.0 {
+            if per_cycle > 0.0 && (name != "CANopen heartbeat" || heartbeat_ms > 0.0) {
                 crate::busload::add_frame(&mut p, name, id, len, per_cycle, timing, s.cycle_hz);
             }
         }
@@ -150,6 +154,31 @@ fn cia402_driver(
     let drv = Cia402VelocityDriver::new(&d.name, role, id, d.heartbeat_timeout_ms.unwrap_or(0))
         .map_err(bad)?
         .with_startup(drive_eds(sc)?, startup_config(d, 9));
+    Ok(Box::new(drv))
+}
+
+/// The fin servo as a CiA 402 drive in CSP (issue 8), on the DBC driver's slots.
+fn cia402_fin_driver(
+    sc: &LoadedScenario,
+    d: &crate::scenario::DeviceDecl,
+) -> Result<Box<dyn DeviceDriver>, BenchError> {
+    use drivers::canopen::drive_driver::Cia402FinDriver;
+    let bad = |m: String| BenchError::Scenario(format!("{}: device '{}': {m}", sc.origin, d.name));
+    if d.profile.as_deref() != Some("cia402") {
+        return Err(bad(format!(
+            "profile = {:?}: the only profile is \"cia402\"",
+            d.profile.as_deref().unwrap_or("")
+        )));
+    }
+    let id = d
+        .node_id
+        .ok_or_else(|| bad("profile = \"cia402\" needs node_id".into()))?;
+    let counts = d
+        .counts_per_rev
+        .ok_or_else(|| bad("profile = \"cia402\" fin servo needs counts_per_rev".into()))?;
+    let drv = Cia402FinDriver::new(&d.name, id, counts, d.heartbeat_timeout_ms.unwrap_or(0))
+        .map_err(bad)?
+        .with_startup(drive_eds(sc)?, startup_config(d, 8));
     Ok(Box::new(drv))
 }
 
@@ -205,7 +234,7 @@ pub fn accel_calibration(
 /// The DBC nodes taking part (for the planned bus load).
 pub fn dbc_senders(sc: &LoadedScenario) -> Vec<&'static str> {
     let mut s = vec!["Controller"];
-    if sc.has_device("fin_servo") {
+    if sc.has_device("fin_servo") && sc.cia402("fin_servo").is_none() {
         s.push("FinServo");
     }
     if sc.has_device("accelerometer") {
@@ -423,7 +452,36 @@ pub fn emulator(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchE
     if sc.has_device("missile_imu") || sc.has_device("missile_air_data") {
         return missile_world(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
     }
+    if let Some(d) = sc.cia402("fin_servo") {
+        return fin_drive(sc, d).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
+    }
     fin_rig(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>))
+}
+
+/// The fin servo as an emulated CiA 402 CSP drive: the servo model of
+/// `[emulator.servo]`, the encoder of the device's `counts_per_rev`. The
+/// accelerometer of the fin rig is not on this variant.
+fn fin_drive(
+    sc: &LoadedScenario,
+    d: &crate::scenario::DeviceDecl,
+) -> Result<Option<crate::runner::FinDriveNode>, BenchError> {
+    if !sc.is_emulated("fin_servo") {
+        return Ok(None);
+    }
+    if sc.has_device("accelerometer") {
+        return Err(BenchError::Scenario(format!(
+            "{}: a cia402 fin servo runs without the fin rig's accelerometer: remove the accelerometer device",
+            sc.origin
+        )));
+    }
+    let params: FinRigParams = parse_table(sc, "emulator", &sc.scenario.emulator)?;
+    let p = plant_emulators::canopen::FinDriveParams {
+        servo: params.servo,
+        counts_per_rev: d.counts_per_rev.unwrap_or(0.0),
+    };
+    plant_emulators::canopen::fin_drive_node(&d.name, d.node_id.unwrap_or(0), p)
+        .map(Some)
+        .map_err(|e| BenchError::Scenario(format!("{}: device '{}': {e}", sc.origin, d.name)))
 }
 
 /// The car-like robot's drives and pose sensor on one physics world.

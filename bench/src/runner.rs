@@ -714,6 +714,31 @@ pub trait Emulator: BusNode + EmulatorEvents {
     fn counters(&self) -> Vec<(&'static str, u64)>;
 }
 
+/// The fin servo as a CiA 402 CSP drive (issue 8): no rig events (its faults are EMCY frames).
+pub type FinDriveNode =
+    plant_emulators::canopen::CanopenDevice<plant_emulators::canopen::Cia402FinServo>;
+
+impl EmulatorEvents for FinDriveNode {
+    fn drain_events(&mut self, _push: &mut dyn FnMut(u64, EventKind, u32, f64)) {}
+}
+
+impl Emulator for FinDriveNode {
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        let st = self.stats();
+        vec![
+            ("syncs", st.syncs),
+            ("cia402_tpdos", st.tpdos),
+            ("cia402_rpdos", st.rpdos),
+            ("cia402_boots", st.boots),
+            ("cia402_fin_state_bits", u64::from(self.app().state().statusword_bits())),
+            (
+                "cia402_fin_rate_abs_mradps",
+                (self.app().servo().rate_radps().abs() * 1e3).round() as u64,
+            ),
+        ]
+    }
+}
+
 impl Emulator for plant_emulators::fin_rig::FinRig {
     fn counters(&self) -> Vec<(&'static str, u64)> {
         let st = self.stats();

@@ -40,6 +40,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         include_str!("../../scenarios/robot-canopen.toml"),
     ),
     (
+        "fin-servo-canopen",
+        include_str!("../../scenarios/fin-servo-canopen.toml"),
+    ),
+    (
         "robot-output-feedback",
         include_str!("../../scenarios/robot-output-feedback.toml"),
     ),
@@ -131,6 +135,10 @@ pub struct DeviceDecl {
     /// reset communication at start-up, ms (default 2000).
     #[serde(default)]
     pub boot_timeout_ms: Option<u64>,
+    /// Encoder counts per revolution of a `cia402` fin servo (CSP positions
+    /// in counts; the drive's 0x2000), > 0.
+    #[serde(default)]
+    pub counts_per_rev: Option<f64>,
 }
 
 /// The bus the scenario runs on (the backend is chosen on the command line).

@@ -1,11 +1,14 @@
 //! CANopen devices: the CiA 301 device framework ([`device`]) and the
-//! CiA 402 drive on it ([`drive`]).
+//! CiA 402 drive on it ([`drive`]), and the fin servo as a CiA 402 CSP drive
+//! ([`fin_drive`]).
 pub mod device;
 pub mod drive;
+pub mod fin_drive;
 pub mod host;
 
 pub use device::{Application, CanopenDevice, DeviceError, DeviceStats, Emergency};
 pub use drive::{Cia402Drive, DriveParams};
+pub use fin_drive::{fin_drive_node, Cia402FinServo, FinDriveParams};
 
 /// The hilbench drive's EDS, as kept in the repository (`eds/hilbench-drive.eds`).
 pub const DRIVE_EDS: &str = include_str!("../../../eds/hilbench-drive.eds");
