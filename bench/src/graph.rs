@@ -102,6 +102,11 @@ pub fn bus_plan(
             .and_then(|v| drivers::canopen::eds::parse_int(&v.default))
     })
     .unwrap_or(0) as f64;
+    let cia402 = s.devices.iter().any(|d| d.profile.as_deref() == Some("cia402"));
+    if cia402 && !p.messages.iter().any(|m| m.id == drivers::canopen::SYNC_COB_ID) {
+        // The SYNC producer (the cycle's) drives every PDO, whether or not a DBC node listens.
+        crate::busload::add_frame(&mut p, "SYNC", drivers::canopen::SYNC_COB_ID, 0, 1.0, timing, s.cycle_hz);
+    }
     for d in s
         .devices
         .iter()
@@ -506,6 +511,12 @@ pub fn robot_world(sc: &LoadedScenario) -> Result<Option<RobotWorld>, BenchError
     // CiA 402 drives (issue 8): both motors or neither.
     match (sc.cia402("robot_drive"), sc.cia402("robot_steer")) {
         (None, None) => Ok(Some(world)),
+        // External CiA 402 drives: the real ones answer the master, the world emulates the rest.
+        (Some(_), Some(_)) if !emulate[0] && !emulate[1] => Ok(Some(world)),
+        (Some(_), Some(_)) if emulate[0] != emulate[1] => Err(BenchError::Scenario(format!(
+            "{}: cia402 drives: robot_drive and robot_steer are both emulated or both external",
+            sc.origin
+        ))),
         (Some(dr), Some(st)) => {
             let id = |d: &crate::scenario::DeviceDecl| d.node_id.unwrap_or(0);
             // CSV only: the position gain (CSP) is unused.

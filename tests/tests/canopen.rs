@@ -326,6 +326,17 @@ fn robot_canopen_tracks_as_the_private_protocol_does() {
         eprintln!("{name}: private DBC {a:.6e}, CiA 402 {b:.6e}");
         assert!((a - b).abs() <= rel * a.abs() + abs, "{name}: {a} vs {b}");
     }
+    // Quick stop at the end of the run (the drivers' lifecycle stop): the
+    // emulated drives themselves ended in switch on disabled (0x40), at rest.
+    assert_eq!(co["stop_errors"], serde_json::json!([]), "{co}");
+    for m in ["drive", "steer"] {
+        let e = &co["emulator"];
+        assert_eq!(e[format!("cia402_{m}_state_bits")], 0x40, "{e}");
+        assert!(
+            e[format!("cia402_{m}_rate_abs_mradps")].as_u64().unwrap_or(99) <= 1,
+            "{e}"
+        );
+    }
     // The planned load counts the PDOs and heartbeats instead of the DBC motor frames.
     let bl = common::bench(&["busload", "robot-canopen"]);
     let t = String::from_utf8_lossy(&bl.stdout).to_string();
@@ -421,5 +432,83 @@ fn python_canopen_masters_bench_side_emulators_over_udp() {
         s["emulator"]["cia402_steer_state_bits"], 0x40,
         "{}",
         s["emulator"]
+    );
+}
+
+/// fin-servo-canopen (the fin servo as a CiA 402 drive in cyclic synchronous
+/// position) gives the fin tracking of fin-servo (private DBC, same servo
+/// model): rise time within 1 ms (one cycle: a CSP target is applied on the
+/// next SYNC), overshoot within 1 percentage point, chirp tracking RMS within
+/// 10 % (the same one-cycle delay on a 10 Hz chirp); every bound met; the
+/// planned bus load (SYNC, 2 RPDOs, 2 TPDOs, heartbeat) under the 80 % limit;
+/// the drive quick-stopped at the end, at rest.
+#[test]
+fn fin_servo_canopen_tracks_as_the_private_protocol_does() {
+    let d = tempfile::tempdir().expect("tempdir");
+    let dbc = run_sim(d.path(), "fin-servo");
+    let co = run_sim(d.path(), "fin-servo-canopen");
+    assert_eq!(co["pass"], true, "{}", co["metrics"]);
+    for (name, rel, abs) in [
+        ("rise_time_s", 0.0, 1e-3),
+        ("overshoot_pct", 0.0, 1.0),
+        ("tracking_rms_rad", 0.10, 0.0),
+    ] {
+        let (a, b) = (metric(&dbc, name), metric(&co, name));
+        eprintln!("{name}: private DBC {a:.6e}, CiA 402 {b:.6e}");
+        assert!((a - b).abs() <= rel * a.abs() + abs, "{name}: {a} vs {b}");
+    }
+    let planned = co["bus_load_pct"]["worst_case_planned"].as_f64().unwrap_or(f64::NAN);
+    eprintln!("fin-servo-canopen planned bus load {planned:.1} %");
+    assert!(planned > 40.0 && planned < 80.0, "{planned}");
+    let bl = common::bench(&["busload", "fin-servo-canopen"]);
+    let t = String::from_utf8_lossy(&bl.stdout).to_string();
+    for m in ["SYNC", "CANopen RPDO2", "CANopen TPDO2"] {
+        assert!(t.contains(m), "{t}");
+    }
+    assert!(!t.contains("FIN_CMD"), "{t}");
+    let e = &co["emulator"];
+    assert_eq!(e["cia402_boots"], 2, "power-on and reset communication: {e}");
+    assert_eq!(e["cia402_fin_state_bits"], 0x40, "{e}");
+    assert_eq!(e["cia402_fin_rate_abs_mradps"], 0, "{e}");
+    assert_eq!(co["stop_errors"], serde_json::json!([]), "{co}");
+}
+
+/// Bad input in a scenario, end to end: a node ID out of 1..=127, and CiA 402
+/// drives that never boot (declared external, nobody on the bus): `bench run`
+/// fails with an error naming the device and the node, without a panic.
+#[test]
+fn bad_canopen_scenarios_fail_clearly() {
+    let d = tempfile::tempdir().expect("tempdir");
+    let base = std::fs::read_to_string(common::root().join("scenarios/robot-canopen.toml"))
+        .expect("robot-canopen.toml");
+    let run = |name: &str, text: String| {
+        let path = d.path().join(format!("{name}.toml"));
+        std::fs::write(&path, text).expect("write scenario");
+        let out = d.path().join(name);
+        common::bench(&[
+            "run",
+            path.to_str().unwrap_or_default(),
+            "--sim-time",
+            "--quiet",
+            "--duration",
+            "1",
+            "--out",
+            out.to_str().unwrap_or_default(),
+        ])
+    };
+    let bad_id = run("bad-id", base.replacen("node_id = 1\n", "node_id = 128\n", 1));
+    let t = common::text(&bad_id);
+    assert!(!bad_id.status.success() && bad_id.status.code() != Some(101), "{t}");
+    assert!(t.contains("device 'drive'") && t.contains("CANopen node ID 128 is out of range 1..=127"), "{t}");
+
+    let silent = base
+        .replace("source = \"emulated\"\nprofile", "source = \"external\"\nprofile")
+        .replace("heartbeat_timeout_ms = 300\n", "heartbeat_timeout_ms = 300\nboot_timeout_ms = 300\n");
+    let never = run("never-boots", silent);
+    let t = common::text(&never);
+    assert!(!never.status.success() && never.status.code() != Some(101), "{t}");
+    assert!(
+        t.contains("device 'drive': no boot-up from node(s) [1] within 300 ms"),
+        "{t}"
     );
 }
