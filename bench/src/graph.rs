@@ -102,10 +102,26 @@ pub fn bus_plan(
             .and_then(|v| drivers::canopen::eds::parse_int(&v.default))
     })
     .unwrap_or(0) as f64;
-    let cia402 = s.devices.iter().any(|d| d.profile.as_deref() == Some("cia402"));
-    if cia402 && !p.messages.iter().any(|m| m.id == drivers::canopen::SYNC_COB_ID) {
+    let cia402 = s
+        .devices
+        .iter()
+        .any(|d| d.profile.as_deref() == Some("cia402"));
+    if cia402
+        && !p
+            .messages
+            .iter()
+            .any(|m| m.id == drivers::canopen::SYNC_COB_ID)
+    {
         // The SYNC producer (the cycle's) drives every PDO, whether or not a DBC node listens.
-        crate::busload::add_frame(&mut p, "SYNC", drivers::canopen::SYNC_COB_ID, 0, 1.0, timing, s.cycle_hz);
+        crate::busload::add_frame(
+            &mut p,
+            "SYNC",
+            drivers::canopen::SYNC_COB_ID,
+            0,
+            1.0,
+            timing,
+            s.cycle_hz,
+        );
     }
     for d in s
         .devices

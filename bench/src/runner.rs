@@ -730,7 +730,10 @@ impl Emulator for FinDriveNode {
             ("cia402_tpdos", st.tpdos),
             ("cia402_rpdos", st.rpdos),
             ("cia402_boots", st.boots),
-            ("cia402_fin_state_bits", u64::from(self.app().state().statusword_bits())),
+            (
+                "cia402_fin_state_bits",
+                u64::from(self.app().state().statusword_bits()),
+            ),
             (
                 "cia402_fin_rate_abs_mradps",
                 (self.app().servo().rate_radps().abs() * 1e3).round() as u64,

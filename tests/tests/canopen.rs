@@ -333,7 +333,10 @@ fn robot_canopen_tracks_as_the_private_protocol_does() {
         let e = &co["emulator"];
         assert_eq!(e[format!("cia402_{m}_state_bits")], 0x40, "{e}");
         assert!(
-            e[format!("cia402_{m}_rate_abs_mradps")].as_u64().unwrap_or(99) <= 1,
+            e[format!("cia402_{m}_rate_abs_mradps")]
+                .as_u64()
+                .unwrap_or(99)
+                <= 1,
             "{e}"
         );
     }
@@ -457,7 +460,9 @@ fn fin_servo_canopen_tracks_as_the_private_protocol_does() {
         eprintln!("{name}: private DBC {a:.6e}, CiA 402 {b:.6e}");
         assert!((a - b).abs() <= rel * a.abs() + abs, "{name}: {a} vs {b}");
     }
-    let planned = co["bus_load_pct"]["worst_case_planned"].as_f64().unwrap_or(f64::NAN);
+    let planned = co["bus_load_pct"]["worst_case_planned"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
     eprintln!("fin-servo-canopen planned bus load {planned:.1} %");
     assert!(planned > 40.0 && planned < 80.0, "{planned}");
     let bl = common::bench(&["busload", "fin-servo-canopen"]);
@@ -467,7 +472,10 @@ fn fin_servo_canopen_tracks_as_the_private_protocol_does() {
     }
     assert!(!t.contains("FIN_CMD"), "{t}");
     let e = &co["emulator"];
-    assert_eq!(e["cia402_boots"], 2, "power-on and reset communication: {e}");
+    assert_eq!(
+        e["cia402_boots"], 2,
+        "power-on and reset communication: {e}"
+    );
     assert_eq!(e["cia402_fin_state_bits"], 0x40, "{e}");
     assert_eq!(e["cia402_fin_rate_abs_mradps"], 0, "{e}");
     assert_eq!(co["stop_errors"], serde_json::json!([]), "{co}");
@@ -496,17 +504,35 @@ fn bad_canopen_scenarios_fail_clearly() {
             out.to_str().unwrap_or_default(),
         ])
     };
-    let bad_id = run("bad-id", base.replacen("node_id = 1\n", "node_id = 128\n", 1));
+    let bad_id = run(
+        "bad-id",
+        base.replacen("node_id = 1\n", "node_id = 128\n", 1),
+    );
     let t = common::text(&bad_id);
-    assert!(!bad_id.status.success() && bad_id.status.code() != Some(101), "{t}");
-    assert!(t.contains("device 'drive'") && t.contains("CANopen node ID 128 is out of range 1..=127"), "{t}");
+    assert!(
+        !bad_id.status.success() && bad_id.status.code() != Some(101),
+        "{t}"
+    );
+    assert!(
+        t.contains("device 'drive'") && t.contains("CANopen node ID 128 is out of range 1..=127"),
+        "{t}"
+    );
 
     let silent = base
-        .replace("source = \"emulated\"\nprofile", "source = \"external\"\nprofile")
-        .replace("heartbeat_timeout_ms = 300\n", "heartbeat_timeout_ms = 300\nboot_timeout_ms = 300\n");
+        .replace(
+            "source = \"emulated\"\nprofile",
+            "source = \"external\"\nprofile",
+        )
+        .replace(
+            "heartbeat_timeout_ms = 300\n",
+            "heartbeat_timeout_ms = 300\nboot_timeout_ms = 300\n",
+        );
     let never = run("never-boots", silent);
     let t = common::text(&never);
-    assert!(!never.status.success() && never.status.code() != Some(101), "{t}");
+    assert!(
+        !never.status.success() && never.status.code() != Some(101),
+        "{t}"
+    );
     assert!(
         t.contains("device 'drive': no boot-up from node(s) [1] within 300 ms"),
         "{t}"

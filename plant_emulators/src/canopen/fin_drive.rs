@@ -100,10 +100,13 @@ impl Application for Cia402FinServo {
 
     fn step(&mut self, od: &mut Od, _pdo_active: bool) -> Option<Result<Emergency, ()>> {
         let mut event = None;
-        if self.sm.on_controlword(match od.read(Address::new(0x6040, 0)) {
-            Ok(Value::Unsigned16(v)) => v,
-            _ => 0,
-        }) == Some(15)
+        if self
+            .sm
+            .on_controlword(match od.read(Address::new(0x6040, 0)) {
+                Ok(Value::Unsigned16(v)) => v,
+                _ => 0,
+            })
+            == Some(15)
         {
             event = Some(Err(()));
         }

@@ -454,8 +454,8 @@ fn fin_driver_in_csp_follows_the_angle_command() {
 /// An emulated drive shared with the test while a simulated bus hosts it;
 /// logs the SDO requests it receives (index, sub, first data byte).
 struct Shared {
-    dev: std::sync::Arc<std::sync::Mutex<CanopenDevice<Cia402Drive>>>,
-    sdo_log: std::sync::Arc<std::sync::Mutex<Vec<(u16, u8, u8, u32)>>>,
+    dev: SharedDrive,
+    sdo_log: SdoLog,
 }
 
 impl BusNode for Shared {
