@@ -327,6 +327,7 @@ impl ControllerSide {
         // Driver lifecycle start (off the hot path: NMT start-up, SDO, power-up).
         // A failure names the device; the drivers started before it are stopped
         // again (quick stop), so no device is left running.
+        let t_before_start = self.bus.now_ns();
         {
             let bus: &mut dyn CanBus = &mut *self.bus;
             drivers::devices::start_all(&mut self.drivers, bus)
@@ -334,12 +335,18 @@ impl ControllerSide {
         }
         self.controller.start();
 
-        // A start-up that took longer than the margin before t = 0 moves t = 0
-        // (the cycle never starts behind its own deadlines).
-        let t0 = self
-            .t0_ns
-            .unwrap_or(0)
-            .max(self.bus.now_ns() + 2 * self.period_ns);
+        // A start-up (longer than a period) that outlasted the margin before
+        // t = 0 moves t = 0 later, so the cycle does not start behind its own
+        // deadlines; without one, t = 0 is the one the fault layers were given.
+        let now = self.bus.now_ns();
+        let t0_given = self.t0_ns.unwrap_or(now + 2 * self.period_ns);
+        let t0 = if now.saturating_sub(t_before_start) > self.period_ns
+            && t0_given < now + 2 * self.period_ns
+        {
+            now + 2 * self.period_ns
+        } else {
+            t0_given
+        };
         let wall_off = self.bus.wall_ns() as i64 - self.bus.now_ns() as i64;
         for k in 0..self.cycles {
             if self.stop.load(Ordering::Relaxed) {
