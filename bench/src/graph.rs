@@ -42,6 +42,7 @@ pub fn drivers(sc: &LoadedScenario) -> Result<Vec<Box<dyn DeviceDriver>>, BenchE
             )));
         }
         match d.kind.as_str() {
+            "fin_servo" if d.profile.is_some() => v.push(cia402_fin_driver(sc, d)?),
             "fin_servo" => v.push(Box::new(FinServoDriver::new(&d.name))),
             "accelerometer" => v.push(Box::new(AccelerometerDriver::new(&d.name))),
             "mivida_accel" => {
@@ -101,16 +102,40 @@ pub fn bus_plan(
             .and_then(|v| drivers::canopen::eds::parse_int(&v.default))
     })
     .unwrap_or(0) as f64;
+    let cia402 = s
+        .devices
+        .iter()
+        .any(|d| d.profile.as_deref() == Some("cia402"));
+    if cia402
+        && !p
+            .messages
+            .iter()
+            .any(|m| m.id == drivers::canopen::SYNC_COB_ID)
+    {
+        // The SYNC producer (the cycle's) drives every PDO, whether or not a DBC node listens.
+        crate::busload::add_frame(
+            &mut p,
+            "SYNC",
+            drivers::canopen::SYNC_COB_ID,
+            0,
+            1.0,
+            timing,
+            s.cycle_hz,
+        );
+    }
     for d in s
         .devices
         .iter()
         .filter(|d| d.profile.as_deref() == Some("cia402"))
     {
         let n = d.node_id.unwrap_or(0);
+        // RPDO2 (target position + mode, 5 B) only for the CSP fin servo.
+        let rpdo2 = if d.kind == "fin_servo" { 1.0 } else { 0.0 };
         for (name, id, len, per_cycle) in [
             ("CANopen TPDO1", 0x180 + n, 6, 1.0),
             ("CANopen TPDO2", 0x280 + n, 7, 1.0),
             ("CANopen RPDO1", 0x200 + n, 6, 1.0),
+            ("CANopen RPDO2", 0x300 + n, 5, rpdo2),
             (
                 "CANopen heartbeat",
                 0x700 + n,
@@ -118,7 +143,7 @@ pub fn bus_plan(
                 1000.0 / (heartbeat_ms.max(1.0) * s.cycle_hz),
             ),
         ] {
-            if name != "CANopen heartbeat" || heartbeat_ms > 0.0 {
+            if per_cycle > 0.0 && (name != "CANopen heartbeat" || heartbeat_ms > 0.0) {
                 crate::busload::add_frame(&mut p, name, id, len, per_cycle, timing, s.cycle_hz);
             }
         }
@@ -148,8 +173,57 @@ fn cia402_driver(
         .node_id
         .ok_or_else(|| bad("profile = \"cia402\" needs node_id".into()))?;
     let drv = Cia402VelocityDriver::new(&d.name, role, id, d.heartbeat_timeout_ms.unwrap_or(0))
-        .map_err(bad)?;
+        .map_err(bad)?
+        .with_startup(drive_eds(sc)?, startup_config(d, 9));
     Ok(Box::new(drv))
+}
+
+/// The fin servo as a CiA 402 drive in CSP (issue 8), on the DBC driver's slots.
+fn cia402_fin_driver(
+    sc: &LoadedScenario,
+    d: &crate::scenario::DeviceDecl,
+) -> Result<Box<dyn DeviceDriver>, BenchError> {
+    use drivers::canopen::drive_driver::Cia402FinDriver;
+    let bad = |m: String| BenchError::Scenario(format!("{}: device '{}': {m}", sc.origin, d.name));
+    if d.profile.as_deref() != Some("cia402") {
+        return Err(bad(format!(
+            "profile = {:?}: the only profile is \"cia402\"",
+            d.profile.as_deref().unwrap_or("")
+        )));
+    }
+    let id = d
+        .node_id
+        .ok_or_else(|| bad("profile = \"cia402\" needs node_id".into()))?;
+    let counts = d
+        .counts_per_rev
+        .ok_or_else(|| bad("profile = \"cia402\" fin servo needs counts_per_rev".into()))?;
+    let drv = Cia402FinDriver::new(&d.name, id, counts, d.heartbeat_timeout_ms.unwrap_or(0))
+        .map_err(bad)?
+        .with_startup(drive_eds(sc)?, startup_config(d, 8));
+    Ok(Box::new(drv))
+}
+
+/// The EDS of the CiA 402 drives (`eds/hilbench-drive.eds`, built in).
+fn drive_eds(sc: &LoadedScenario) -> Result<drivers::canopen::Eds, BenchError> {
+    drivers::canopen::Eds::parse(
+        plant_emulators::canopen::DRIVE_EDS,
+        "eds/hilbench-drive.eds",
+    )
+    .map_err(|e| BenchError::Scenario(format!("{}: {e}", sc.origin)))
+}
+
+/// A `cia402` device's start-up: its boot-up timeout from the scenario, the
+/// mode of operation of its kind (8 CSP, 9 CSV).
+fn startup_config(
+    d: &crate::scenario::DeviceDecl,
+    mode: i8,
+) -> drivers::canopen::startup::StartupConfig {
+    let dflt = drivers::canopen::startup::StartupConfig::default();
+    drivers::canopen::startup::StartupConfig {
+        boot_timeout_ms: d.boot_timeout_ms.unwrap_or(dflt.boot_timeout_ms),
+        mode,
+        ..dflt
+    }
 }
 
 /// The calibration file of device `name`, loaded and checked (three axes, a
@@ -181,7 +255,7 @@ pub fn accel_calibration(
 /// The DBC nodes taking part (for the planned bus load).
 pub fn dbc_senders(sc: &LoadedScenario) -> Vec<&'static str> {
     let mut s = vec!["Controller"];
-    if sc.has_device("fin_servo") {
+    if sc.has_device("fin_servo") && sc.cia402("fin_servo").is_none() {
         s.push("FinServo");
     }
     if sc.has_device("accelerometer") {
@@ -403,7 +477,36 @@ pub fn emulator(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchE
     if sc.has_device("missile_imu") || sc.has_device("missile_air_data") {
         return missile_world(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
     }
+    if let Some(d) = sc.cia402("fin_servo") {
+        return fin_drive(sc, d).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>));
+    }
     fin_rig(sc).map(|r| r.map(|r| Box::new(r) as Box<dyn Emulator>))
+}
+
+/// The fin servo as an emulated CiA 402 CSP drive: the servo model of
+/// `[emulator.servo]`, the encoder of the device's `counts_per_rev`. The
+/// accelerometer of the fin rig is not on this variant.
+fn fin_drive(
+    sc: &LoadedScenario,
+    d: &crate::scenario::DeviceDecl,
+) -> Result<Option<crate::runner::FinDriveNode>, BenchError> {
+    if !sc.is_emulated("fin_servo") {
+        return Ok(None);
+    }
+    if sc.has_device("accelerometer") {
+        return Err(BenchError::Scenario(format!(
+            "{}: a cia402 fin servo runs without the fin rig's accelerometer: remove the accelerometer device",
+            sc.origin
+        )));
+    }
+    let params: FinRigParams = parse_table(sc, "emulator", &sc.scenario.emulator)?;
+    let p = plant_emulators::canopen::FinDriveParams {
+        servo: params.servo,
+        counts_per_rev: d.counts_per_rev.unwrap_or(0.0),
+    };
+    plant_emulators::canopen::fin_drive_node(&d.name, d.node_id.unwrap_or(0), p)
+        .map(Some)
+        .map_err(|e| BenchError::Scenario(format!("{}: device '{}': {e}", sc.origin, d.name)))
 }
 
 /// The car-like robot's drives and pose sensor on one physics world.
@@ -428,6 +531,12 @@ pub fn robot_world(sc: &LoadedScenario) -> Result<Option<RobotWorld>, BenchError
     // CiA 402 drives (issue 8): both motors or neither.
     match (sc.cia402("robot_drive"), sc.cia402("robot_steer")) {
         (None, None) => Ok(Some(world)),
+        // External CiA 402 drives: the real ones answer the master, the world emulates the rest.
+        (Some(_), Some(_)) if !emulate[0] && !emulate[1] => Ok(Some(world)),
+        (Some(_), Some(_)) if emulate[0] != emulate[1] => Err(BenchError::Scenario(format!(
+            "{}: cia402 drives: robot_drive and robot_steer are both emulated or both external",
+            sc.origin
+        ))),
         (Some(dr), Some(st)) => {
             let id = |d: &crate::scenario::DeviceDecl| d.node_id.unwrap_or(0);
             // CSV only: the position gain (CSP) is unused.

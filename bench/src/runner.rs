@@ -210,6 +210,8 @@ pub struct ControllerReport {
     pub t0_ns: u64,
     /// What the controller accumulated on line ([`Controller::metrics`]).
     pub controller_metrics: Vec<(&'static str, f64)>,
+    /// Drivers whose lifecycle stop failed (e.g. a drive not at rest after its quick stop).
+    pub stop_errors: Vec<String>,
 }
 
 impl ControllerSide {
@@ -325,11 +327,29 @@ impl ControllerSide {
         let mut alarm = false;
         let mut alarms = 0u64;
         let mut sync_counter: u8 = 0;
+        // Driver lifecycle start (off the hot path: NMT start-up, SDO, power-up).
+        // A failure names the device; the drivers started before it are stopped
+        // again (quick stop), so no device is left running.
+        let t_before_start = self.bus.now_ns();
+        {
+            let bus: &mut dyn CanBus = &mut *self.bus;
+            drivers::devices::start_all(&mut self.drivers, bus)
+                .map_err(|e| crate::BenchError::Config(format!("start-up: {e}")))?;
+        }
         self.controller.start();
 
-        let t0 = self
-            .t0_ns
-            .unwrap_or_else(|| self.bus.now_ns() + 2 * self.period_ns);
+        // A start-up (longer than a period) that outlasted the margin before
+        // t = 0 moves t = 0 later, so the cycle does not start behind its own
+        // deadlines; without one, t = 0 is the one the fault layers were given.
+        let now = self.bus.now_ns();
+        let t0_given = self.t0_ns.unwrap_or(now + 2 * self.period_ns);
+        let t0 = if now.saturating_sub(t_before_start) > self.period_ns
+            && t0_given < now + 2 * self.period_ns
+        {
+            now + 2 * self.period_ns
+        } else {
+            t0_given
+        };
         let wall_off = self.bus.wall_ns() as i64 - self.bus.now_ns() as i64;
         for k in 0..self.cycles {
             if self.stop.load(Ordering::Relaxed) {
@@ -557,6 +577,14 @@ impl ControllerSide {
             });
         }
         self.bus.sleep_until(t_end);
+        // Driver lifecycle stop (e.g. CiA 402 quick stop confirmed at rest).
+        let mut stop_errors = Vec::new();
+        for d in self.drivers.iter_mut() {
+            let bus: &mut dyn CanBus = &mut *self.bus;
+            if let Err(e) = d.stop(bus) {
+                stop_errors.push(e.to_string());
+            }
+        }
         self.drain_faults(wall_off);
         self.controller.stop();
         let health = self
@@ -573,6 +601,7 @@ impl ControllerSide {
             health,
             t0_ns: t0,
             controller_metrics: self.controller.metrics(),
+            stop_errors,
         })
     }
 
@@ -718,6 +747,34 @@ pub trait Emulator: BusNode + EmulatorEvents {
     fn counters(&self) -> Vec<(&'static str, u64)>;
 }
 
+/// The fin servo as a CiA 402 CSP drive (issue 8): no rig events (its faults are EMCY frames).
+pub type FinDriveNode =
+    plant_emulators::canopen::CanopenDevice<plant_emulators::canopen::Cia402FinServo>;
+
+impl EmulatorEvents for FinDriveNode {
+    fn drain_events(&mut self, _push: &mut dyn FnMut(u64, EventKind, u32, f64)) {}
+}
+
+impl Emulator for FinDriveNode {
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        let st = self.stats();
+        vec![
+            ("syncs", st.syncs),
+            ("cia402_tpdos", st.tpdos),
+            ("cia402_rpdos", st.rpdos),
+            ("cia402_boots", st.boots),
+            (
+                "cia402_fin_state_bits",
+                u64::from(self.app().state().statusword_bits()),
+            ),
+            (
+                "cia402_fin_rate_abs_mradps",
+                (self.app().servo().rate_radps().abs() * 1e3).round() as u64,
+            ),
+        ]
+    }
+}
+
 impl Emulator for plant_emulators::fin_rig::FinRig {
     fn counters(&self) -> Vec<(&'static str, u64)> {
         let st = self.stats();
@@ -741,7 +798,7 @@ impl EmulatorEvents for plant_emulators::robot::RobotWorld {
 impl Emulator for plant_emulators::robot::RobotWorld {
     fn counters(&self) -> Vec<(&'static str, u64)> {
         let st = self.stats();
-        vec![
+        let mut v = vec![
             ("commands_ok", st.commands_ok),
             ("crc_errors", st.crc_errors),
             ("counter_errors", st.counter_errors),
@@ -749,7 +806,27 @@ impl Emulator for plant_emulators::robot::RobotWorld {
             ("watchdog_trips", st.watchdog_trips),
             ("syncs", st.syncs),
             ("steer_stop_steps", st.steer_stop_steps),
-        ]
+        ];
+        // CiA 402 drives: where each ended (statusword bits of its state, |rate| in mrad/s).
+        if let Some(c) = self.canopen_drives() {
+            for (dev, state, rate) in [
+                (
+                    "drive",
+                    "cia402_drive_state_bits",
+                    "cia402_drive_rate_abs_mradps",
+                ),
+                (
+                    "steer",
+                    "cia402_steer_state_bits",
+                    "cia402_steer_rate_abs_mradps",
+                ),
+            ] {
+                let d = if dev == "drive" { &c.drive } else { &c.steer };
+                v.push((state, u64::from(d.app().state().statusword_bits())));
+                v.push((rate, (d.app().rate_radps().abs() * 1e3).round() as u64));
+            }
+        }
+        v
     }
 }
 
