@@ -5,15 +5,25 @@
 //! Each cycle (T = `cycle_s`), with deviations from the trim at the design α
 //! (η₀(ρ), q₀(ρ), δ₀(ρ) from the plant table) and the shaped plant
 //! (A_s, B_s, C_s)(ρ) (the airframe with servo, W1 = k(s + z)/s and
-//! W2 = diag(1, w_q), linearised on a Mach grid and interpolated linearly):
+//! W2 = diag(1, w_q s/(s + ω_w)), linearised on a Mach grid and interpolated
+//! linearly):
 //!
 //! ```text
-//! y_s = W2 [η − η₀, q − q₀]
+//! y_s = [η − η₀, w_q (q − x_w)]                        W2 (x_w: the washout's state)
 //! u_s = K(ρ) (x̂ − N_x(ρ) (r − η₀))                   state command (2-DOF)
 //! δ_c = δ₀ + k z ξ + k u_s,  clamped to ±max_fin_rad   W1
 //! x̂̇ = A_s x̂ + B_s u_s + L(ρ) (C_s x̂ − y_s)            eq. (5), RK4 over T
 //! ξ̇ = u_s                                               (frozen while δ_c is clamped and u_s pushes outward)
+//! ẋ_w = ω_w (q − x_w)
 //! ```
+//!
+//! Integral action: W1's integrator forces u_s → 0 in any steady state, and
+//! the washout makes W2's q channel vanish at DC, so a steady state has
+//! y_s = [η − η₀, 0]; the observer's steady state then gives
+//! K (x̂ − N_x (r − η₀)) = 0 with x̂ = N_x (η − η₀) (N_x spans the
+//! controller model's steady states with u_s = 0), i.e. η = r whatever the
+//! airframe's true q/η steady-state ratio (which a static q weight would
+//! have turned into a steady-state error).
 //!
 //! Gains by [`Schedule`]:
 //! - `interpolate`: law (26). Outside the overlaps [b_i, c_i] the local
@@ -35,21 +45,22 @@ use crate::params::ParamError;
 use crate::step_tracker::StepTracker;
 use crate::Controller;
 
-/// Shaped-plant order: [α, q, δ, δ̇, ξ].
-pub const NS: usize = 5;
+/// Shaped-plant order: [α, q, δ, δ̇, ξ, x_w] (ξ: W1's integrator; x_w:
+/// W2's q washout).
+pub const NS: usize = 6;
 /// Outputs: [η, q].
 pub const NY: usize = 2;
 
-/// 5×5.
-pub type Mat5 = SMatrix<f64, NS, NS>;
-/// 5×2.
-pub type Mat52 = SMatrix<f64, NS, NY>;
-/// 2×5.
-pub type Mat25 = SMatrix<f64, NY, NS>;
-/// 1×5.
-pub type Row5 = SMatrix<f64, 1, NS>;
-/// 5-vector.
-pub type Vec5 = SVector<f64, NS>;
+/// NS×NS.
+pub type MatS = SMatrix<f64, NS, NS>;
+/// NS×NY.
+pub type MatSY = SMatrix<f64, NS, NY>;
+/// NY×NS.
+pub type MatYS = SMatrix<f64, NY, NS>;
+/// 1×NS.
+pub type RowS = SMatrix<f64, 1, NS>;
+/// NS-vector.
+pub type VecS = SVector<f64, NS>;
 
 /// How the local gains are combined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
@@ -81,13 +92,13 @@ pub struct PlantNode {
     /// Mach.
     pub mach: f64,
     /// Shaped A_s.
-    pub a: Mat5,
+    pub a: MatS,
     /// Shaped B_s.
-    pub b: Vec5,
+    pub b: VecS,
     /// Shaped C_s (W2 included).
-    pub c: Mat25,
+    pub c: MatYS,
     /// State command per g of η: N_x.
-    pub n_x: Vec5,
+    pub n_x: VecS,
     /// Trim η₀, g.
     pub eta0_g: f64,
     /// Trim q₀, rad/s.
@@ -100,6 +111,8 @@ pub struct PlantNode {
     pub z_radps: f64,
     /// W2 weight w_q.
     pub w_q: f64,
+    /// W2's q washout corner ω_w, rad/s.
+    pub q_washout_radps: f64,
 }
 
 /// One design point's local controller.
@@ -108,11 +121,11 @@ pub struct LocalGains {
     /// Mach of the point.
     pub mach: f64,
     /// State feedback K_i.
-    pub k: Row5,
+    pub k: RowS,
     /// Observer gain L_i.
-    pub l: Mat52,
+    pub l: MatSY,
     /// Q_i of the interpolation law.
-    pub q: Mat5,
+    pub q: MatS,
 }
 
 /// Everything the autopilot needs (built by the bench from the design).
@@ -165,6 +178,14 @@ impl AutopilotTables {
             self.plant.len() as f64,
             "needs >= 2 nodes in increasing Mach",
         )?;
+        for n in &self.plant {
+            ParamError::check(
+                n.q_washout_radps.is_finite() && n.q_washout_radps >= 0.0,
+                "controller.plant.q_washout_radps",
+                n.q_washout_radps,
+                "must be finite and >= 0",
+            )?;
+        }
         ParamError::check(
             self.max_fin_rad.is_finite() && self.max_fin_rad > 0.0,
             "controller.params.max_fin_rad",
@@ -201,8 +222,9 @@ const REFERENCE: &[&str] = &["normal_accel_ref_g"];
 /// The run-time autopilot; see the module doc.
 pub struct AutopilotController {
     t: AutopilotTables,
-    x_hat: Vec5,
+    x_hat: VecS,
     xi: f64,
+    x_w: f64,
     started: bool,
     mach_min: f64,
     mach_max: f64,
@@ -214,16 +236,16 @@ pub struct AutopilotController {
 }
 
 struct Interp {
-    a: Mat5,
-    b: Vec5,
-    c: Mat25,
-    n_x: Vec5,
+    a: MatS,
+    b: VecS,
+    c: MatYS,
+    n_x: VecS,
     eta0: f64,
-    q0: f64,
     delta0: f64,
     k: f64,
     z: f64,
     w_q: f64,
+    w_w: f64,
 }
 
 impl AutopilotController {
@@ -231,8 +253,9 @@ impl AutopilotController {
     pub fn new(t: AutopilotTables) -> Result<Self, ParamError> {
         t.validate()?;
         Ok(AutopilotController {
-            x_hat: Vec5::zeros(),
+            x_hat: VecS::zeros(),
             xi: 0.0,
+            x_w: 0.0,
             started: false,
             mach_min: f64::INFINITY,
             mach_max: f64::NEG_INFINITY,
@@ -263,16 +286,16 @@ impl AutopilotController {
             c: n0.c + (n1.c - n0.c) * s,
             n_x: n0.n_x + (n1.n_x - n0.n_x) * s,
             eta0: lerp(n0.eta0_g, n1.eta0_g),
-            q0: lerp(n0.q0_radps, n1.q0_radps),
             delta0: lerp(n0.delta0_rad, n1.delta0_rad),
             k: lerp(n0.k, n1.k),
             z: lerp(n0.z_radps, n1.z_radps),
             w_q: lerp(n0.w_q, n1.w_q),
+            w_w: lerp(n0.q_washout_radps, n1.q_washout_radps),
         }
     }
 
     /// K(ρ), L(ρ) by the schedule (see the module doc).
-    pub fn gains_at(&self, m: f64) -> (Row5, Mat52) {
+    pub fn gains_at(&self, m: f64) -> (RowS, MatSY) {
         let pts = &self.t.points;
         for (i, o) in self.t.overlaps.iter().enumerate() {
             let (b, c) = (o[0], o[1]);
@@ -321,8 +344,9 @@ impl Controller for AutopilotController {
         REFERENCE
     }
     fn start(&mut self) {
-        self.x_hat = Vec5::zeros();
+        self.x_hat = VecS::zeros();
         self.xi = 0.0;
+        self.x_w = 0.0;
         self.started = false;
     }
     fn process(&mut self, t_s: f64, reference: &[f64], state: &[f64], commands: &mut [f64]) {
@@ -355,13 +379,15 @@ impl Controller for AutopilotController {
         self.mach_max = self.mach_max.max(mach);
         let p = self.plant_at(mach);
         let (k, l) = self.gains_at(mach);
-        let y_s = SVector::<f64, NY>::new(eta - p.eta0, p.w_q * (q - p.q0));
         if !self.started {
-            // Start the estimate at the measured steady state: x̂ = N_x (η − η₀).
+            // Start the estimate at the measured steady state: x̂ = N_x (η − η₀),
+            // W1's integrator on it, the washout settled on the measured q.
             self.x_hat = p.n_x * (eta - p.eta0);
-            self.xi = self.x_hat[NS - 1];
+            self.xi = self.x_hat[NS - 2];
+            self.x_w = q;
             self.started = true;
         }
+        let y_s = SVector::<f64, NY>::new(eta - p.eta0, p.w_q * (q - self.x_w));
         let u_s = (k * (self.x_hat - p.n_x * (r - p.eta0)))[(0, 0)];
         let raw = p.delta0 + p.k * p.z * self.xi + p.k * u_s;
         let lim = self.t.max_fin_rad;
@@ -371,7 +397,7 @@ impl Controller for AutopilotController {
         *cmd = delta_c;
         // Observer (5), RK4 with u_s and y held over the cycle.
         let h = self.t.cycle_s;
-        let f = |x: &Vec5| p.a * x + p.b * u_s + l * (p.c * x - y_s);
+        let f = |x: &VecS| p.a * x + p.b * u_s + l * (p.c * x - y_s);
         let k1 = f(&self.x_hat);
         let k2 = f(&(self.x_hat + k1 * (0.5 * h)));
         let k3 = f(&(self.x_hat + k2 * (0.5 * h)));
@@ -381,6 +407,8 @@ impl Controller for AutopilotController {
         if !(saturated && (raw - delta_c) * u_s > 0.0) {
             self.xi += h * u_s;
         }
+        // W2's washout, exact over the cycle for q held.
+        self.x_w = q + (self.x_w - q) * (-p.w_w * h).exp();
     }
     fn stop(&mut self) {
         self.steps.finish();

@@ -6,8 +6,8 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use controllers::autopilot::{
-    AutopilotController, AutopilotTables, LocalGains, Mat25, Mat5, Mat52, PlantNode, Row5,
-    Schedule, Vec5,
+    AutopilotController, AutopilotTables, LocalGains, MatS, MatSY, MatYS, PlantNode, RowS,
+    Schedule, VecS,
 };
 use controllers::Controller;
 
@@ -34,25 +34,26 @@ static A: Counting = Counting;
 fn node(mach: f64) -> PlantNode {
     PlantNode {
         mach,
-        a: Mat5::identity() * -2.0,
-        b: Vec5::from_element(1.0),
-        c: Mat25::from_fn(|i, j| if i == j { 1.0 } else { 0.0 }),
-        n_x: Vec5::from_element(0.1),
+        a: MatS::identity() * -2.0,
+        b: VecS::from_element(1.0),
+        c: MatYS::from_fn(|i, j| if i == j { 1.0 } else { 0.0 }),
+        n_x: VecS::from_element(0.1),
         eta0_g: -1.0,
         q0_radps: 0.01,
         delta0_rad: -0.02,
         k: 0.1,
         z_radps: 2.0,
         w_q: 5.0,
+        q_washout_radps: 1.0,
     }
 }
 
 fn gains(mach: f64, s: f64) -> LocalGains {
     LocalGains {
         mach,
-        k: Row5::from_element(-0.1 * s),
-        l: Mat52::from_element(-0.5 * s),
-        q: Mat5::identity() * (1.0 + s),
+        k: RowS::from_element(-0.1 * s),
+        l: MatSY::from_element(-0.5 * s),
+        q: MatS::identity() * (1.0 + s),
     }
 }
 

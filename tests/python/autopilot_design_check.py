@@ -64,16 +64,22 @@ def linearise(em, alpha, M):
     return A, B, C
 
 
-def shaped(A, B, C, k, zz, wq):
+def shaped(A, B, C, k, zz, wq, ww):
+    """States [x, xi, x_w]: W1 = k (s + z)/s before the servo (xi' = u_s),
+    W2 = diag(1, wq s/(s + ww)) on [eta, q] (x_w' = ww (q - x_w))."""
     n = A.shape[0]
-    As = np.zeros((n + 1, n + 1))
+    As = np.zeros((n + 2, n + 2))
     As[:n, :n] = A
-    As[:n, n:] = B * k * zz
-    Bs = np.zeros((n + 1, 1))
+    As[:n, n:n + 1] = B * k * zz
+    As[n + 1, :n] = ww * C[1]
+    As[n + 1, n + 1] = -ww
+    Bs = np.zeros((n + 2, 1))
     Bs[:n] = B * k
     Bs[n, 0] = 1.0
-    Cs = np.zeros((2, n + 1))
-    Cs[:, :n] = np.diag([1.0, wq]) @ C
+    Cs = np.zeros((2, n + 2))
+    Cs[0, :n] = C[0]
+    Cs[1, :n] = wq * C[1]
+    Cs[1, n + 1] = -wq
     return As, Bs, Cs
 
 
@@ -115,7 +121,9 @@ def main():
         check(f"{nm} plant A", rel(pt["plant"]["a"], A), 1e-10)
         check(f"{nm} plant C", rel(pt["plant"]["c"], C), 1e-10)
         w = pt["weights"]
-        As, Bs, Cs = shaped(A, B, C, w["k"], w["z_radps"], w["w_q"])
+        As, Bs, Cs = shaped(A, B, C, w["k"], w["z_radps"], w["w_q"], w["q_washout_radps"])
+        check(f"{nm} shaped A", rel(pt["shaped"]["a"], As), 1e-12)
+        check(f"{nm} shaped C", rel(pt["shaped"]["c"], Cs), 1e-12)
         X = sl.solve_continuous_are(As, Bs, Cs.T @ Cs, np.eye(1))
         Z = sl.solve_continuous_are(As.T, Cs.T, Bs @ Bs.T, np.eye(2))
         check(f"{nm} X vs scipy", rel(pt["x"], X), 1e-8)

@@ -1,10 +1,12 @@
 //! The pitch autopilot's local designs (the autopilot paper's section 4):
 //! at each operating point P_i = (α₀, M_i), the airframe with its fin servo
 //! is linearised (eq. (3), `plant_emulators::missile::airframe`), shaped with
-//! W1 = k (s + z)/s on the fin command and W2 = diag(1, w_q) on [η, q], and
-//! a Glover–McFarlane controller is computed in observer form (eq. (4),
+//! W1 = k (s + z)/s on the fin command and W2 = diag(1, w_q s/(s + ω_w)) on
+//! [η, q] (a washout on q: the q channel has no DC gain, so W1's integrator
+//! leaves no steady-state error on η; see `controllers::autopilot`), and a
+//! Glover–McFarlane controller is computed in observer form (eq. (4),
 //! `controllers::robust::ncf`): K_i, L_i on the shaped plant's states
-//! [α, q, δ, δ̇, ξ] (ξ: W1's integrator).
+//! [α, q, δ, δ̇, ξ, x_w] (ξ: W1's integrator, x_w: W2's washout state).
 //!
 //! Reported per point: ε_max = 1/γ_min (the paper's "robust stability
 //! margin"), the margin b(G_s, K) of the implemented controller at
@@ -86,6 +88,8 @@ pub struct PointWeights {
     pub z_radps: f64,
     /// W2 weight on q.
     pub w_q: f64,
+    /// W2's q washout corner ω_w, rad/s (W2_q = w_q s/(s + ω_w)).
+    pub q_washout_radps: f64,
 }
 
 /// The built-in configuration.
@@ -149,6 +153,7 @@ impl AutopilotDesignConfig {
             pos(&format!("points[{i}].k"), p.k)?;
             pos(&format!("points[{i}].z_radps"), p.z_radps)?;
             pos(&format!("points[{i}].w_q"), p.w_q)?;
+            pos(&format!("points[{i}].q_washout_radps"), p.q_washout_radps)?;
         }
         Ok(c)
     }
@@ -186,19 +191,26 @@ pub struct StepFigures {
     pub final_value: f64,
 }
 
-/// Shape the plant: states [x (4), ξ], input u_s, outputs W2·[η, q].
+/// Shape the plant: states [x (4), ξ, x_w], input u_s, outputs
+/// [η, w_q (q − x_w)] (W1 = k (s + z)/s before the servo, ξ̇ = u_s;
+/// W2 = diag(1, w_q s/(s + ω_w)), ẋ_w = ω_w (q − x_w)).
 pub fn shaped_plant(p: &LinearAirframe, w: &PointWeights) -> StateSpace {
     let n = p.a.nrows();
-    let mut a = DMatrix::zeros(n + 1, n + 1);
+    let (ixi, iw) = (n, n + 1);
+    let mut a = DMatrix::zeros(n + 2, n + 2);
     a.view_mut((0, 0), (n, n)).copy_from(&p.a);
-    a.view_mut((0, n), (n, 1))
+    a.view_mut((0, ixi), (n, 1))
         .copy_from(&(&p.b * (w.k * w.z_radps)));
-    let mut b = DMatrix::zeros(n + 1, 1);
+    a.view_mut((iw, 0), (1, n))
+        .copy_from(&(p.c.row(1) * w.q_washout_radps));
+    a[(iw, iw)] = -w.q_washout_radps;
+    let mut b = DMatrix::zeros(n + 2, 1);
     b.view_mut((0, 0), (n, 1)).copy_from(&(&p.b * w.k));
-    b[(n, 0)] = 1.0;
-    let w2 = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, w.w_q]));
-    let mut c = DMatrix::zeros(2, n + 1);
-    c.view_mut((0, 0), (2, n)).copy_from(&(&w2 * &p.c));
+    b[(ixi, 0)] = 1.0;
+    let mut c = DMatrix::zeros(2, n + 2);
+    c.view_mut((0, 0), (1, n)).copy_from(&p.c.row(0));
+    c.view_mut((1, 0), (1, n)).copy_from(&(p.c.row(1) * w.w_q));
+    c[(1, iw)] = -w.w_q;
     StateSpace {
         a,
         b,
@@ -207,30 +219,24 @@ pub fn shaped_plant(p: &LinearAirframe, w: &PointWeights) -> StateSpace {
     }
 }
 
-/// The closed loop for a unit η reference: states [x (4), x̂ (5), ξ], input r.
+/// The linear closed loop for a unit η reference: the shaped plant (its
+/// states are the airframe's and the controller's W1, W2 states exactly)
+/// and the observer, states [x_s, x̂], input r; u_s = K (x̂ − N_x r).
 fn step_closed_loop(pd: &PointDesign) -> (DMatrix<f64>, DMatrix<f64>) {
-    let p = &pd.plant;
     let s = &pd.shaped;
-    let w = &pd.weights;
-    let (n, ns) = (p.a.nrows(), s.n());
-    let nn = n + ns + 1;
+    let ns = s.n();
     let f = &pd.ncf.k;
     let h = &pd.ncf.l;
-    let w2 = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, w.w_q]));
-    let mut a = DMatrix::zeros(nn, nn);
-    a.view_mut((0, 0), (n, n)).copy_from(&p.a);
-    a.view_mut((0, n), (n, ns)).copy_from(&(&p.b * f * w.k));
-    a.view_mut((0, nn - 1), (n, 1))
-        .copy_from(&(&p.b * (w.k * w.z_radps)));
-    a.view_mut((n, 0), (ns, n)).copy_from(&(-(h * &w2 * &p.c)));
-    a.view_mut((n, n), (ns, ns))
+    let mut a = DMatrix::zeros(2 * ns, 2 * ns);
+    a.view_mut((0, 0), (ns, ns)).copy_from(&s.a);
+    a.view_mut((0, ns), (ns, ns)).copy_from(&(&s.b * f));
+    a.view_mut((ns, 0), (ns, ns)).copy_from(&(-(h * &s.c)));
+    a.view_mut((ns, ns), (ns, ns))
         .copy_from(&(&s.a + &s.b * f + h * &s.c));
-    a.view_mut((nn - 1, n), (1, ns)).copy_from(f);
     let v = -(f * &pd.n_x)[(0, 0)];
-    let mut b = DMatrix::zeros(nn, 1);
-    b.view_mut((0, 0), (n, 1)).copy_from(&(&p.b * (w.k * v)));
-    b.view_mut((n, 0), (ns, 1)).copy_from(&(&s.b * v));
-    b[(nn - 1, 0)] = v;
+    let mut b = DMatrix::zeros(2 * ns, 1);
+    b.view_mut((0, 0), (ns, 1)).copy_from(&(&s.b * v));
+    b.view_mut((ns, 0), (ns, 1)).copy_from(&(&s.b * v));
     (a, b)
 }
 
@@ -244,7 +250,7 @@ fn step_figures(pd: &PointDesign, window_s: f64, band: f64) -> StepFigures {
     let e = aug.exp();
     let ad = e.view((0, 0), (nn, nn)).clone_owned();
     let bd = e.view((0, nn), (nn, 1)).clone_owned();
-    let c = &pd.plant.c;
+    let c = &pd.shaped.c;
     let mut x = DMatrix::zeros(nn, 1);
     let steps = (window_s / dt).round() as usize;
     let mut y = Vec::with_capacity(steps);
@@ -284,7 +290,9 @@ pub fn design_point(
     let shaped = shaped_plant(&plant, w);
     let ncf = ncfsyn(&shaped, cfg.gamma_factor)
         .map_err(|e| BenchError::Config(format!("design point {}: {e}", w.name)))?;
-    // N_x: steady state of the shaped plant with η = 1 (u_s = 0, ξ = u/(k z)).
+    // N_x: steady state of the shaped plant with η = 1 and u_s = 0:
+    // the airframe's steady state per unit fin command u, ξ = u/(k z), and
+    // the washout state settled on q (x_w = q).
     let neg_a = -&plant.a;
     let x_per_u = neg_a
         .lu()
@@ -293,9 +301,10 @@ pub fn design_point(
     let eta_per_u = (plant.c.row(0) * &x_per_u)[(0, 0)];
     let u_ss = 1.0 / eta_per_u;
     let n = plant.a.nrows();
-    let mut n_x = DMatrix::zeros(n + 1, 1);
+    let mut n_x = DMatrix::zeros(n + 2, 1);
     n_x.view_mut((0, 0), (n, 1)).copy_from(&(&x_per_u * u_ss));
     n_x[(n, 0)] = u_ss / (w.k * w.z_radps);
+    n_x[(n + 1, 0)] = (plant.c.row(1) * &x_per_u)[(0, 0)] * u_ss;
     let kss = ncf.controller(&shaped);
     let mut l = shaped
         .then(&kss)
@@ -480,14 +489,15 @@ pub fn weights_at(points: &[PointWeights], m: f64) -> PointWeights {
                 k: l(w[0].k, w[1].k),
                 z_radps: l(w[0].z_radps, w[1].z_radps),
                 w_q: l(w[0].w_q, w[1].w_q),
+                q_washout_radps: l(w[0].q_washout_radps, w[1].q_washout_radps),
             };
         }
     }
     last.clone()
 }
 
-fn to_s5(m: &DMatrix<f64>) -> controllers::autopilot::Mat5 {
-    controllers::autopilot::Mat5::from_fn(|i, j| m[(i, j)])
+fn to_s(m: &DMatrix<f64>) -> controllers::autopilot::MatS {
+    controllers::autopilot::MatS::from_fn(|i, j| m[(i, j)])
 }
 
 /// The run-time autopilot's tables: the local gains K_i, L_i of the design,
@@ -512,7 +522,7 @@ pub fn tables(
     disturbance: (Option<f64>, f64),
 ) -> Result<controllers::autopilot::AutopilotTables, BenchError> {
     use controllers::autopilot::{
-        AutopilotTables, LocalGains, Mat25, Mat52, PlantNode, QSource, Row5, Schedule, Vec5,
+        AutopilotTables, LocalGains, MatSY, MatYS, PlantNode, QSource, RowS, Schedule, VecS,
     };
     if !(grid_step.is_finite() && grid_step > 0.0) {
         return Err(cfg_err("plant_grid_step", "must be finite and > 0"));
@@ -536,21 +546,27 @@ pub fn tables(
     let mut points = Vec::new();
     for (i, d) in designs.iter().enumerate() {
         if d.shaped.n() != controllers::autopilot::NS {
-            return Err(cfg_err("points", "shaped plant must have 5 states"));
+            return Err(cfg_err(
+                "points",
+                &format!(
+                    "shaped plant must have {} states",
+                    controllers::autopilot::NS
+                ),
+            ));
         }
         let q = match &lmi_q {
             Some(q) => q[i].clone(),
             None => {
                 let acl = &d.shaped.a + &d.ncf.l * &d.shaped.c;
-                controllers::robust::lyapunov(&acl, &DMatrix::identity(5, 5))
+                controllers::robust::lyapunov(&acl, &DMatrix::identity(acl.nrows(), acl.nrows()))
                     .ok_or_else(|| cfg_err("points", "observer error dynamics not stable"))?
             }
         };
         points.push(LocalGains {
             mach: d.weights.mach,
-            k: Row5::from_fn(|_, j| d.ncf.k[(0, j)]),
-            l: Mat52::from_fn(|i, j| d.ncf.l[(i, j)]),
-            q: to_s5(&q),
+            k: RowS::from_fn(|_, j| d.ncf.k[(0, j)]),
+            l: MatSY::from_fn(|i, j| d.ncf.l[(i, j)]),
+            q: to_s(&q),
         });
     }
     let m0 = cfg.points[0].mach;
@@ -563,16 +579,17 @@ pub fn tables(
         let d = design_point(&model, &params, cfg, &w)?;
         plant.push(PlantNode {
             mach: m,
-            a: to_s5(&d.shaped.a),
-            b: Vec5::from_fn(|i, _| d.shaped.b[(i, 0)]),
-            c: Mat25::from_fn(|i, j| d.shaped.c[(i, j)]),
-            n_x: Vec5::from_fn(|i, _| d.n_x[(i, 0)]),
+            a: to_s(&d.shaped.a),
+            b: VecS::from_fn(|i, _| d.shaped.b[(i, 0)]),
+            c: MatYS::from_fn(|i, j| d.shaped.c[(i, j)]),
+            n_x: VecS::from_fn(|i, _| d.n_x[(i, 0)]),
             eta0_g: d.plant.eta0_g,
             q0_radps: d.plant.q0_radps,
             delta0_rad: d.plant.delta0_rad,
             k: w.k,
             z_radps: w.z_radps,
             w_q: w.w_q,
+            q_washout_radps: w.q_washout_radps,
         });
         if m >= m1 {
             break;
@@ -627,7 +644,7 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
             json!({
                 "name": d.weights.name,
                 "mach": d.weights.mach,
-                "weights": {"k": d.weights.k, "z_radps": d.weights.z_radps, "w_q": d.weights.w_q},
+                "weights": {"k": d.weights.k, "z_radps": d.weights.z_radps, "w_q": d.weights.w_q, "q_washout_radps": d.weights.q_washout_radps},
                 "trim": {
                     "alpha_rad": d.plant.alpha0_rad,
                     "q_radps": d.plant.q0_radps,
@@ -663,7 +680,7 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
         "alpha_rad": cfg.alpha_rad,
         "gamma_factor": cfg.gamma_factor,
         "scenario": origin,
-        "states": ["alpha_rad", "q_radps", "delta_rad", "delta_dot_radps", "xi"],
+        "states": ["alpha_rad", "q_radps", "delta_rad", "delta_dot_radps", "xi", "x_w"],
         "outputs": ["normal_accel_g", "pitch_rate_radps"],
         "points": points,
     });
@@ -772,20 +789,21 @@ fn report(cfg: &AutopilotDesignConfig, designs: &[PointDesign]) -> String {
         cfg.alpha_rad.to_degrees(),
         cfg.gamma_factor
     ));
-    s.push_str("| point | Mach | k | z rad/s | w_q | ε_max | b | GM dB | PM ° | paper ε | paper GM dB | paper PM ° |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| point | Mach | k | z rad/s | w_q | ω_w rad/s | ε_max | b | GM dB | PM ° | paper ε | paper GM dB | paper PM ° |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for (i, d) in designs.iter().enumerate() {
         let paper = PAPER_TABLE2
             .get(i)
             .copied()
             .unwrap_or((f64::NAN, f64::NAN, f64::NAN));
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.1} | {:.1} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.1} | {:.1} | {} | {} | {} |\n",
             d.weights.name,
             d.weights.mach,
             d.weights.k,
             d.weights.z_radps,
             d.weights.w_q,
+            d.weights.q_washout_radps,
             d.ncf.eps_max(),
             d.ncf.b_achieved,
             d.margins.gm_db,
