@@ -390,7 +390,7 @@ fn real_main() -> Result<i32> {
             let designs = run(&cfg, &out)?;
             for d in &designs {
                 println!(
-                    "{} M {:.2}: eps_max {:.3} b {:.3} GM {:.1} dB PM {:.1} deg settling {:.3} s overshoot {:.1} % undershoot {:.1} %",
+                    "{} M {:.2}: eps_max {:.3} b {:.3} GM {:.1} dB PM {:.1} deg settling {:.3} s overshoot {:.1} % undershoot {:.1} % steady-state {:.1e} %",
                     d.weights.name,
                     d.weights.mach,
                     d.ncf.eps_max(),
@@ -399,7 +399,8 @@ fn real_main() -> Result<i32> {
                     d.margins.pm_deg,
                     d.step.settling_s,
                     d.step.overshoot_pct,
-                    d.step.undershoot_pct
+                    d.step.undershoot_pct,
+                    d.step.steady_state_err_pct
                 );
             }
             println!("outputs in {}", out.display());

@@ -25,6 +25,13 @@
 //! airframe's true q/η steady-state ratio (which a static q weight would
 //! have turned into a steady-state error).
 //!
+//! Moving equilibrium: the deviations are taken about the equilibrium
+//! family of eqs. (2)–(3) at the measured ρ; when ρ changes between cycles
+//! under a held command r, x̂ and ξ are shifted by the change of the steady
+//! state N_x(ρ) (r − η₀(ρ)) (a feedforward of r and ρ only: without it W1's
+//! integrator has to chase the fin trim that a falling Mach keeps moving,
+//! a ramp a type-1 loop follows with a constant error).
+//!
 //! Gains by [`Schedule`]:
 //! - `interpolate`: law (26). Outside the overlaps [b_i, c_i] the local
 //!   (K_i, L_i); inside, with μ = (c_i − ρ)/(c_i − b_i),
@@ -225,6 +232,7 @@ pub struct AutopilotController {
     x_hat: VecS,
     xi: f64,
     x_w: f64,
+    mach_prev: f64,
     started: bool,
     mach_min: f64,
     mach_max: f64,
@@ -256,6 +264,7 @@ impl AutopilotController {
             x_hat: VecS::zeros(),
             xi: 0.0,
             x_w: 0.0,
+            mach_prev: f64::NAN,
             started: false,
             mach_min: f64::INFINITY,
             mach_max: f64::NEG_INFINITY,
@@ -386,7 +395,18 @@ impl Controller for AutopilotController {
             self.xi = self.x_hat[NS - 2];
             self.x_w = q;
             self.started = true;
+        } else if mach != self.mach_prev {
+            // The moving equilibrium (eqs. (2)-(3): x_δ = x − x°(ρ)): the
+            // steady state for the held command r at the new ρ is
+            // N_x(ρ) (r − η₀(ρ)); shift the estimate and W1's integrator by
+            // its change since the last cycle. A feedforward of (r, ρ) only
+            // (no plant state): the loop of the LMI certificate is unchanged.
+            let p_prev = self.plant_at(self.mach_prev);
+            let shift = p.n_x * (r - p.eta0) - p_prev.n_x * (r - p_prev.eta0);
+            self.x_hat += shift;
+            self.xi += shift[NS - 2];
         }
+        self.mach_prev = mach;
         let y_s = SVector::<f64, NY>::new(eta - p.eta0, p.w_q * (q - self.x_w));
         let u_s = (k * (self.x_hat - p.n_x * (r - p.eta0)))[(0, 0)];
         let raw = p.delta0 + p.k * p.z * self.xi + p.k * u_s;

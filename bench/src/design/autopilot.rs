@@ -46,6 +46,8 @@ pub struct AutopilotDesignConfig {
     pub max_settling_s: f64,
     /// Overshoot requirement, %.
     pub max_overshoot_pct: f64,
+    /// Steady-state error requirement (linear loop's DC gain), %.
+    pub max_steady_state_err_pct: f64,
     /// Step-response window, s.
     pub step_window_s: f64,
     /// Level of the covering's neighbourhoods U_i (margin b).
@@ -128,6 +130,7 @@ impl AutopilotDesignConfig {
         pos("settle_band", c.settle_band)?;
         pos("max_settling_s", c.max_settling_s)?;
         pos("max_overshoot_pct", c.max_overshoot_pct)?;
+        pos("max_steady_state_err_pct", c.max_steady_state_err_pct)?;
         pos("step_window_s", c.step_window_s)?;
         pos("margin_w_min", c.margin_w_min)?;
         pos("covering_min_margin", c.covering_min_margin)?;
@@ -189,6 +192,10 @@ pub struct StepFigures {
     pub undershoot_pct: f64,
     /// Value at the end of the window (per unit command).
     pub final_value: f64,
+    /// Steady-state error |1 − η(∞)/r| of the linear loop, %, from its DC
+    /// gain −C A_cl⁻¹ B_cl (exactly 0 with W1's integrator and W2's washout,
+    /// up to rounding).
+    pub steady_state_err_pct: f64,
 }
 
 /// Shape the plant: states [x (4), ξ, x_w], input u_s, outputs
@@ -263,6 +270,12 @@ fn step_figures(pd: &PointDesign, window_s: f64, band: f64) -> StepFigures {
         .rposition(|v| (v - 1.0).abs() > band)
         .map(|i| (i + 1) as f64 * dt)
         .unwrap_or(0.0);
+    let dc = a
+        .clone()
+        .lu()
+        .solve(&b)
+        .map(|x| -(c.row(0) * x.view((0, 0), (c.ncols(), 1)))[(0, 0)])
+        .unwrap_or(f64::NAN);
     let ymax = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let ymin = y.iter().copied().fold(f64::INFINITY, f64::min);
     StepFigures {
@@ -270,6 +283,7 @@ fn step_figures(pd: &PointDesign, window_s: f64, band: f64) -> StepFigures {
         overshoot_pct: ((ymax - 1.0) * 100.0).max(0.0),
         undershoot_pct: (-ymin * 100.0).max(0.0),
         final_value: y.last().copied().unwrap_or(f64::NAN),
+        steady_state_err_pct: 100.0 * (1.0 - dc).abs(),
     }
 }
 
@@ -324,6 +338,7 @@ pub fn design_point(
             overshoot_pct: f64::NAN,
             undershoot_pct: f64::NAN,
             final_value: f64::NAN,
+            steady_state_err_pct: f64::NAN,
         },
     };
     pd.step = step_figures(&pd, cfg.step_window_s, cfg.settle_band);
@@ -671,6 +686,7 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
                     "overshoot_pct": d.step.overshoot_pct,
                     "undershoot_pct": d.step.undershoot_pct,
                     "final_value": d.step.final_value,
+                    "steady_state_err_pct": d.step.steady_state_err_pct,
                 },
             })
         })
@@ -687,7 +703,7 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
     let met = designs.iter().all(|d| {
         d.step.settling_s < cfg.max_settling_s
             && d.step.overshoot_pct < cfg.max_overshoot_pct
-            && (d.step.final_value - 1.0).abs() < 0.01
+            && d.step.steady_state_err_pct < cfg.max_steady_state_err_pct
     });
     let col = |f: &dyn Fn(&PointDesign) -> f64| designs.iter().map(f).collect::<Vec<f64>>();
     let summary = json!({
@@ -700,6 +716,7 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
         "settling_s": col(&|d| d.step.settling_s),
         "overshoot_pct": col(&|d| d.step.overshoot_pct),
         "undershoot_pct": col(&|d| d.step.undershoot_pct),
+        "steady_state_err_pct": col(&|d| d.step.steady_state_err_pct),
         "requirements_met": met,
         "paper_table2": {
             "epsilon": PAPER_TABLE2.iter().map(|r| r.0).collect::<Vec<_>>(),
@@ -816,15 +833,16 @@ fn report(cfg: &AutopilotDesignConfig, designs: &[PointDesign]) -> String {
     s.push_str(
         "\nLinear step response of η (unit command, 2-DOF state command), Table 1's criteria:\n\n",
     );
-    s.push_str("| point | settling s (±5 %) | overshoot % | undershoot % | final |\n|---|---|---|---|---|\n");
+    s.push_str("| point | settling s (±5 %) | overshoot % | undershoot % | final | steady-state error % (DC) |\n|---|---|---|---|---|---|\n");
     for d in designs {
         s.push_str(&format!(
-            "| {} | {:.3} | {:.1} | {:.1} | {:.4} |\n",
+            "| {} | {:.3} | {:.1} | {:.1} | {:.4} | {:.2e} |\n",
             d.weights.name,
             d.step.settling_s,
             d.step.overshoot_pct,
             d.step.undershoot_pct,
-            d.step.final_value
+            d.step.final_value,
+            d.step.steady_state_err_pct
         ));
     }
     s
