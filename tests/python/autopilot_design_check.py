@@ -96,11 +96,16 @@ def hinf_sweep(A, B, C, Dm):
     ws = np.logspace(-4, 5, 20000)
     s = np.array([sig(w) for w in ws])
     best = max(s.max(), sig(0.0))
-    i = int(np.argmax(s))
-    lo, hi = ws[max(i - 1, 0)], ws[min(i + 1, len(ws) - 1)]
-    r = so.minimize_scalar(lambda w: -sig(w), bounds=(lo, hi), method="bounded",
-                           options={"xatol": 1e-12 * hi})
-    return max(best, -r.fun)
+    # Refine every grid local maximum within 1 % of the largest (the washout
+    # and the integrator can give two nearly equal peaks).
+    peaks = [i for i in range(len(ws))
+             if s[i] >= s[max(i - 1, 0)] and s[i] >= s[min(i + 1, len(ws) - 1)] and s[i] > 0.99 * s.max()]
+    for i in peaks:
+        lo, hi = ws[max(i - 1, 0)], ws[min(i + 1, len(ws) - 1)]
+        r = so.minimize_scalar(lambda w: -sig(w), bounds=(lo, hi), method="bounded",
+                               options={"xatol": 1e-12 * hi})
+        best = max(best, -r.fun)
+    return best
 
 
 def main():

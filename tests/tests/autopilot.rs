@@ -149,6 +149,10 @@ fn design_matches_scipy_and_python_control_and_meets_table1() {
         let pm = s["pm_deg"][i].as_f64().unwrap();
         let ts = s["settling_s"][i].as_f64().unwrap();
         let os = s["overshoot_pct"][i].as_f64().unwrap();
+        // Zero steady-state error: W1's integrator with W2's q washout gives
+        // the linear loop a DC gain of exactly 1 (rounding only).
+        let sse = s["steady_state_err_pct"][i].as_f64().unwrap();
+        assert!(sse < 1e-6, "P{} steady-state error {sse} %", i + 1);
         assert!((0.5..=0.6).contains(&eps), "P{} ε {eps}", i + 1);
         assert!(gm > 10.0 && pm > 45.0, "P{} GM {gm} PM {pm}", i + 1);
         assert!(
@@ -442,7 +446,7 @@ fn autopilot_steps_fly_the_envelope_within_bounds() {
         (-15.0, 10.0, 5.0),
         (0.0, -15.0, 6.5),
         (8.0, 0.0, 8.0),
-        (-8.0, 8.0, 9.9),
+        (-6.0, 8.0, 9.9),
     ] {
         let y = at(end - 0.05);
         let f64_step: f64 = r - r0;

@@ -64,7 +64,7 @@ TIMES+=("deps: $(since "$t") s")
 
 # ------------------------------------------------------------------ static bench
 rm -rf "$SHARE" "$REF"
-mkdir -p "$SHARE" "$REF"
+mkdir -p "$SHARE" "$REF" "$SHARE/cache"
 t=$(now)
 if [ -n "${HILBENCH_BENCH_BIN:-}" ]; then
     BIN="$HILBENCH_BENCH_BIN"
@@ -101,7 +101,9 @@ t=$(now)
 for sc in $SCENARIOS; do
     log "reference: bench run $sc --bus sim --sim-time --duration $D"
     set +e
-    "$SHARE/bench" run "$sc" --bus sim --sim-time --duration "$D" --out "$REF/$sc" --quiet > "$WORK/ref-$sc.stdout" 2>&1
+    # TMPDIR: the autopilot's start-up LMI solve (seconds on the host, minutes under
+    # TCG) is cached there under a hash of its inputs; the guest reads the same cache.
+    TMPDIR="$SHARE/cache" "$SHARE/bench" run "$sc" --bus sim --sim-time --duration "$D" --out "$REF/$sc" --quiet > "$WORK/ref-$sc.stdout" 2>&1
     rrc=$?
     set -e
     [ "$rrc" -le 1 ] || { log "reference run of $sc failed ($rrc):"; cat "$WORK/ref-$sc.stdout" >&2; exit 1; }
@@ -119,6 +121,8 @@ TIMES+=("sim references: $(since "$t") s")
 # ------------------------------------------------------------------ the test
 cp "$HERE/guest-test.sh" "$SHARE/guest-test.sh"
 printf 'D=%s\nSCENARIOS="%s"\n' "$D" "$SCENARIOS" > "$SHARE/guest.env"
+# The host's start-up caches (the autopilot's LMI solution, see the reference runs).
+printf 'export TMPDIR="$SHARE/cache"\n' >> "$SHARE/guest.env"
 if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
     # In the guest: wall-clock time on the kernel's vcan (no --sim-time).
     printf 'IDENTIFY=mivida\nIDENTIFY_ARGS="%s"\n' "${IDENTIFY_ARGS/--sim-time /}" >> "$SHARE/guest.env"

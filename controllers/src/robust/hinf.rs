@@ -10,7 +10,9 @@
 //! ```
 //!
 //! has an eigenvalue jω exactly when γ is a singular value of G(jω). Start
-//! from a lower bound γ_lb (σ̄ at 0, ∞ and the poles' frequencies); repeat:
+//! from a lower bound γ_lb (σ̄ at 0, ∞, the poles' frequencies and a coarse
+//! log grid spanning them: a shallow peak just above a flat plateau gives a
+//! nearly double imaginary eigenvalue the |Re λ| test can miss); repeat:
 //! γ = (1 + 2 tol) γ_lb; collect the imaginary eigenvalues ω₁ < … < ω_k of
 //! H(γ) (|Re λ| ≤ 1e-7 |λ|); if none, ‖G‖∞ ∈ [γ_lb, γ]; otherwise γ_lb =
 //! max σ̄(G(j(ω_i + ω_{i+1})/2)). Tests compare it with a refined frequency
@@ -40,9 +42,21 @@ pub fn hinf_norm(g: &StateSpace, tol: f64) -> Option<(f64, f64)> {
         }
     };
     consider(0.0, &mut best);
+    let (mut w_lo, mut w_hi) = (f64::INFINITY, 0.0_f64);
     for l in g.a.complex_eigenvalues().iter() {
         consider(l.norm(), &mut best);
         consider(l.im.abs(), &mut best);
+        if l.norm() > 0.0 {
+            w_lo = w_lo.min(l.norm());
+            w_hi = w_hi.max(l.norm());
+        }
+    }
+    if w_hi > 0.0 {
+        let (a, b) = ((w_lo * 1e-2).ln(), (w_hi * 1e2).ln());
+        const GRID: usize = 400;
+        for i in 0..=GRID {
+            consider((a + (b - a) * i as f64 / GRID as f64).exp(), &mut best);
+        }
     }
     let m = g.m();
     let p = g.p();
