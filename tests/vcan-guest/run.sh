@@ -89,7 +89,11 @@ TIMES+=("static bench build: $(since "$t") s")
 # time as its reference) and the identification run. Not autopilot-steps:
 # its airframe and servo physics take ≈ 1 ms of host CPU per 1 ms cycle and
 # its start-up design ≈ 0.25 s, which under TCG did not reach the first
-# cycle within 65 s (measured 2026-12-14). Not robot-state-feedback by
+# cycle within 65 s (measured 2026-12-14). Since then its start-up LMI
+# solve is cached from the reference run (TMPDIR below) and check_vcan_run.py
+# has autopilot checks (kernel CAN gated, flight figures not): run it with
+# HILBENCH_VCAN_SCENARIOS="autopilot-steps"; its guest time is not measured
+# yet, so it is not in the default list. Not robot-state-feedback by
 # default (HILBENCH_VCAN_SCENARIOS="fin-servo robot-state-feedback" runs it):
 # with 60 % of its cycles late under TCG the controller's CAN socket queue
 # overflowed (1335 of 31941 frames candump saw were not in its record) and
