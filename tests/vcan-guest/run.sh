@@ -64,7 +64,7 @@ TIMES+=("deps: $(since "$t") s")
 
 # ------------------------------------------------------------------ static bench
 rm -rf "$SHARE" "$REF"
-mkdir -p "$SHARE" "$REF"
+mkdir -p "$SHARE" "$REF" "$SHARE/cache"
 t=$(now)
 if [ -n "${HILBENCH_BENCH_BIN:-}" ]; then
     BIN="$HILBENCH_BENCH_BIN"
@@ -89,7 +89,10 @@ TIMES+=("static bench build: $(since "$t") s")
 # time as its reference) and the identification run. Not autopilot-steps:
 # its airframe and servo physics take ≈ 1 ms of host CPU per 1 ms cycle and
 # its start-up design ≈ 0.25 s, which under TCG did not reach the first
-# cycle within 65 s (measured 2026-12-14). robot-state-feedback runs with
+# cycle within 65 s (measured 2026-12-14). Since then its start-up LMI
+# solve is cached from the reference run (TMPDIR below) and check_vcan_run.py
+# has autopilot checks (kernel CAN gated, flight figures not): run it with
+# HILBENCH_VCAN_SCENARIOS="autopilot-steps". robot-state-feedback runs with
 # 70-90 % of its cycles late under TCG: its control metrics are printed, not
 # gated (comparability gate), and the frames the starved guest's kernel drops
 # from its backlog after write() succeeded are gated on the kernel's own
@@ -100,7 +103,9 @@ t=$(now)
 for sc in $SCENARIOS; do
     log "reference: bench run $sc --bus sim --sim-time --duration $D"
     set +e
-    "$SHARE/bench" run "$sc" --bus sim --sim-time --duration "$D" --out "$REF/$sc" --quiet > "$WORK/ref-$sc.stdout" 2>&1
+    # TMPDIR: the autopilot's start-up LMI solve (seconds on the host, minutes under
+    # TCG) is cached there under a hash of its inputs; the guest reads the same cache.
+    TMPDIR="$SHARE/cache" "$SHARE/bench" run "$sc" --bus sim --sim-time --duration "$D" --out "$REF/$sc" --quiet > "$WORK/ref-$sc.stdout" 2>&1
     rrc=$?
     set -e
     [ "$rrc" -le 1 ] || { log "reference run of $sc failed ($rrc):"; cat "$WORK/ref-$sc.stdout" >&2; exit 1; }
@@ -118,6 +123,8 @@ TIMES+=("sim references: $(since "$t") s")
 # ------------------------------------------------------------------ the test
 cp "$HERE/guest-test.sh" "$SHARE/guest-test.sh"
 printf 'D=%s\nSCENARIOS="%s"\n' "$D" "$SCENARIOS" > "$SHARE/guest.env"
+# The host's start-up caches (the autopilot's LMI solution, see the reference runs).
+printf 'export TMPDIR="$SHARE/cache"\n' >> "$SHARE/guest.env"
 if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
     # In the guest: wall-clock time on the kernel's vcan (no --sim-time).
     printf 'IDENTIFY=mivida\nIDENTIFY_ARGS="%s"\n' "${IDENTIFY_ARGS/--sim-time /}" >> "$SHARE/guest.env"
