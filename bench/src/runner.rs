@@ -106,6 +106,59 @@ pub struct LiveCounters {
 
 /// A bus port behind the fault layer: the cycle drains what the layer did
 /// into the record (`/bench/faults`) and hears its restart requests.
+/// The bus as the drivers' lifecycle hooks (start-up, stop) see it: every frame
+/// they send or receive (CANopen NMT, SDO, boot-up) goes into the record like
+/// the cycle's frames, and is counted. Off the hot path.
+struct RecordingBus<'a> {
+    bus: &'a mut dyn FaultTap,
+    recorder: &'a mut RecordProducer,
+    live: &'a LiveCounters,
+    bus_index: u8,
+}
+
+impl CanBus for RecordingBus<'_> {
+    fn send(&mut self, frame: &CanFrame) -> Result<(), drivers::BusError> {
+        self.bus.send(frame)?;
+        self.live.sent.fetch_add(1, Ordering::Relaxed);
+        self.recorder.push(RecordItem::Frame {
+            bus: self.bus_index,
+            dir: Direction::Tx,
+            frame: *frame,
+            mono_ns: self.bus.now_ns(),
+            wall_ns: self.bus.wall_ns(),
+            source: TimestampSource::Host,
+        });
+        Ok(())
+    }
+    fn recv_until(&mut self, deadline_mono_ns: u64) -> Result<Option<RxFrame>, drivers::BusError> {
+        let rx = self.bus.recv_until(deadline_mono_ns)?;
+        if let Some(rx) = &rx {
+            self.live.received.fetch_add(1, Ordering::Relaxed);
+            self.recorder.push(RecordItem::Frame {
+                bus: self.bus_index,
+                dir: Direction::Rx,
+                frame: rx.frame,
+                mono_ns: rx.mono_ns,
+                wall_ns: rx.wall_ns,
+                source: rx.source,
+            });
+        }
+        Ok(rx)
+    }
+    fn now_ns(&self) -> u64 {
+        self.bus.now_ns()
+    }
+    fn wall_ns(&self) -> u64 {
+        self.bus.wall_ns()
+    }
+    fn sleep_until(&mut self, deadline_mono_ns: u64) {
+        self.bus.sleep_until(deadline_mono_ns)
+    }
+    fn describe(&self) -> String {
+        self.bus.describe()
+    }
+}
+
 pub trait FaultTap: CanBus {
     /// Hand every logged injection to `f`; never allocates.
     fn drain_faults(&mut self, f: &mut dyn FnMut(drivers::fault::FaultRecord));
@@ -332,8 +385,13 @@ impl ControllerSide {
         // again (quick stop), so no device is left running.
         let t_before_start = self.bus.now_ns();
         {
-            let bus: &mut dyn CanBus = &mut *self.bus;
-            drivers::devices::start_all(&mut self.drivers, bus)
+            let mut bus = RecordingBus {
+                bus: &mut *self.bus,
+                recorder: &mut self.recorder,
+                live: &self.live,
+                bus_index: self.bus_index,
+            };
+            drivers::devices::start_all(&mut self.drivers, &mut bus)
                 .map_err(|e| crate::BenchError::Config(format!("start-up: {e}")))?;
         }
         self.controller.start();
@@ -580,8 +638,13 @@ impl ControllerSide {
         // Driver lifecycle stop (e.g. CiA 402 quick stop confirmed at rest).
         let mut stop_errors = Vec::new();
         for d in self.drivers.iter_mut() {
-            let bus: &mut dyn CanBus = &mut *self.bus;
-            if let Err(e) = d.stop(bus) {
+            let mut bus = RecordingBus {
+                bus: &mut *self.bus,
+                recorder: &mut self.recorder,
+                live: &self.live,
+                bus_index: self.bus_index,
+            };
+            if let Err(e) = d.stop(&mut bus) {
                 stop_errors.push(e.to_string());
             }
         }

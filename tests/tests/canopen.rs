@@ -304,6 +304,24 @@ fn run_sim(dir: &std::path::Path, scenario: &str) -> serde_json::Value {
     common::summary(&out)
 }
 
+/// (CAN ID, "tx"/"rx") of every frame on the record's `/can/*/frames` channels.
+fn recorded_ids(mcap_path: &std::path::Path) -> Vec<(u64, String)> {
+    let bytes = std::fs::read(mcap_path).expect("run.mcap");
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let m = m.expect("mcap message");
+        let t = &m.channel.topic;
+        if t.starts_with("/can/") && t.ends_with("/frames") {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).expect("frame json");
+            out.push((
+                v["id"].as_u64().unwrap_or(u64::MAX),
+                v["dir"].as_str().unwrap_or("").to_string(),
+            ));
+        }
+    }
+    out
+}
+
 fn metric(s: &serde_json::Value, name: &str) -> f64 {
     s["metrics"][name]["value"].as_f64().unwrap_or(f64::NAN)
 }
@@ -340,6 +358,24 @@ fn robot_canopen_tracks_as_the_private_protocol_does() {
             "{e}"
         );
     }
+    // The start-up and stop traffic (NMT, SDO) is in the record like the cycle's:
+    // SDO is used only there (the cycle runs on PDOs).
+    let ids = recorded_ids(&d.path().join("robot-canopen").join("run.mcap"));
+    let count = |lo: u64, hi: u64, dir: &str| {
+        ids.iter()
+            .filter(|(id, d)| (lo..=hi).contains(id) && d == dir)
+            .count()
+    };
+    assert!(count(0x000, 0x000, "tx") >= 1, "no NMT command recorded");
+    assert!(count(0x601, 0x67F, "tx") >= 10, "SDO requests not recorded");
+    assert!(
+        count(0x581, 0x5FF, "rx") >= 10,
+        "SDO responses not recorded"
+    );
+    assert!(
+        count(0x701, 0x77F, "rx") >= 2,
+        "boot-up/heartbeats not recorded"
+    );
     // The planned load counts the PDOs and heartbeats instead of the DBC motor frames.
     let bl = common::bench(&["busload", "robot-canopen"]);
     let t = String::from_utf8_lossy(&bl.stdout).to_string();
