@@ -151,19 +151,34 @@ pub fn bus_plan(
     p
 }
 
+/// A CiA 402 device's scenario error, naming the file and the device.
+fn cia402_error(sc: &LoadedScenario, d: &crate::scenario::DeviceDecl, m: String) -> BenchError {
+    BenchError::Scenario(format!("{}: device '{}': {m}", sc.origin, d.name))
+}
+
+/// `profile` must be "cia402" (the only CANopen profile the bench has).
+fn cia402_profile(sc: &LoadedScenario, d: &crate::scenario::DeviceDecl) -> Result<(), BenchError> {
+    match d.profile.as_deref() {
+        Some("cia402") => Ok(()),
+        p => Err(cia402_error(
+            sc,
+            d,
+            format!(
+                "profile = {:?}: the only profile is \"cia402\"",
+                p.unwrap_or("")
+            ),
+        )),
+    }
+}
+
 /// A robot motor as a CiA 402 drive in CSV (issue 8), on the DBC driver's slots.
 fn cia402_driver(
     sc: &LoadedScenario,
     d: &crate::scenario::DeviceDecl,
 ) -> Result<Box<dyn DeviceDriver>, BenchError> {
     use drivers::canopen::drive_driver::{Cia402VelocityDriver, MotorRole};
-    let bad = |m: String| BenchError::Scenario(format!("{}: device '{}': {m}", sc.origin, d.name));
-    if d.profile.as_deref() != Some("cia402") {
-        return Err(bad(format!(
-            "profile = {:?}: the only profile is \"cia402\"",
-            d.profile.as_deref().unwrap_or("")
-        )));
-    }
+    let bad = |m: String| cia402_error(sc, d, m);
+    cia402_profile(sc, d)?;
     let role = if d.kind == "robot_drive" {
         MotorRole::DriveWheel
     } else {
@@ -184,13 +199,8 @@ fn cia402_fin_driver(
     d: &crate::scenario::DeviceDecl,
 ) -> Result<Box<dyn DeviceDriver>, BenchError> {
     use drivers::canopen::drive_driver::Cia402FinDriver;
-    let bad = |m: String| BenchError::Scenario(format!("{}: device '{}': {m}", sc.origin, d.name));
-    if d.profile.as_deref() != Some("cia402") {
-        return Err(bad(format!(
-            "profile = {:?}: the only profile is \"cia402\"",
-            d.profile.as_deref().unwrap_or("")
-        )));
-    }
+    let bad = |m: String| cia402_error(sc, d, m);
+    cia402_profile(sc, d)?;
     let id = d
         .node_id
         .ok_or_else(|| bad("profile = \"cia402\" needs node_id".into()))?;

@@ -106,6 +106,30 @@ pub struct LiveCounters {
 
 /// A bus port behind the fault layer: the cycle drains what the layer did
 /// into the record (`/bench/faults`) and hears its restart requests.
+/// A received frame as a record item (the kernel's or the port's stamps).
+fn rx_item(bus_index: u8, rx: &RxFrame) -> RecordItem {
+    RecordItem::Frame {
+        bus: bus_index,
+        dir: Direction::Rx,
+        frame: rx.frame,
+        mono_ns: rx.mono_ns,
+        wall_ns: rx.wall_ns,
+        source: rx.source,
+    }
+}
+
+/// A frame just sent on `bus` as a record item (host stamps: now).
+fn tx_item(bus_index: u8, frame: CanFrame, bus: &dyn CanBus) -> RecordItem {
+    RecordItem::Frame {
+        bus: bus_index,
+        dir: Direction::Tx,
+        frame,
+        mono_ns: bus.now_ns(),
+        wall_ns: bus.wall_ns(),
+        source: TimestampSource::Host,
+    }
+}
+
 /// The bus as the drivers' lifecycle hooks (start-up, stop) see it: every frame
 /// they send or receive (CANopen NMT, SDO, boot-up) goes into the record like
 /// the cycle's frames, and is counted. Off the hot path.
@@ -120,28 +144,15 @@ impl CanBus for RecordingBus<'_> {
     fn send(&mut self, frame: &CanFrame) -> Result<(), drivers::BusError> {
         self.bus.send(frame)?;
         self.live.sent.fetch_add(1, Ordering::Relaxed);
-        self.recorder.push(RecordItem::Frame {
-            bus: self.bus_index,
-            dir: Direction::Tx,
-            frame: *frame,
-            mono_ns: self.bus.now_ns(),
-            wall_ns: self.bus.wall_ns(),
-            source: TimestampSource::Host,
-        });
+        self.recorder
+            .push(tx_item(self.bus_index, *frame, &*self.bus));
         Ok(())
     }
     fn recv_until(&mut self, deadline_mono_ns: u64) -> Result<Option<RxFrame>, drivers::BusError> {
         let rx = self.bus.recv_until(deadline_mono_ns)?;
         if let Some(rx) = &rx {
             self.live.received.fetch_add(1, Ordering::Relaxed);
-            self.recorder.push(RecordItem::Frame {
-                bus: self.bus_index,
-                dir: Direction::Rx,
-                frame: rx.frame,
-                mono_ns: rx.mono_ns,
-                wall_ns: rx.wall_ns,
-                source: rx.source,
-            });
+            self.recorder.push(rx_item(self.bus_index, rx));
         }
         Ok(rx)
     }
@@ -623,16 +634,14 @@ impl ControllerSide {
         // frame that crosses the bus is (on a wall-clock bus they would
         // otherwise be missing from the record beside an outside capture).
         let t_end = self.bus.now_ns() + self.period_ns;
-        while let Ok(Some(rx)) = self.bus.recv_until(t_end) {
-            self.live.received.fetch_add(1, Ordering::Relaxed);
-            self.recorder.push(RecordItem::Frame {
-                bus: self.bus_index,
-                dir: Direction::Rx,
-                frame: rx.frame,
-                mono_ns: rx.mono_ns,
-                wall_ns: rx.wall_ns,
-                source: rx.source,
-            });
+        {
+            let mut bus = RecordingBus {
+                bus: &mut *self.bus,
+                recorder: &mut self.recorder,
+                live: &self.live,
+                bus_index: self.bus_index,
+            };
+            while let Ok(Some(_)) = bus.recv_until(t_end) {}
         }
         self.bus.sleep_until(t_end);
         // Driver lifecycle stop (e.g. CiA 402 quick stop confirmed at rest).
@@ -680,14 +689,7 @@ impl ControllerSide {
         state: &mut [f64],
     ) -> u16 {
         self.live.received.fetch_add(1, Ordering::Relaxed);
-        self.recorder.push(RecordItem::Frame {
-            bus: self.bus_index,
-            dir: Direction::Rx,
-            frame: rx.frame,
-            mono_ns: rx.mono_ns,
-            wall_ns: rx.wall_ns,
-            source: rx.source,
-        });
+        self.recorder.push(rx_item(self.bus_index, rx));
         if rx.frame.is_error() {
             self.event(EventKind::Fault, rx.frame.id(), 0.0);
             return 0;
@@ -737,14 +739,7 @@ impl ControllerSide {
         match self.bus.send(f) {
             Ok(()) => {
                 self.live.sent.fetch_add(1, Ordering::Relaxed);
-                self.recorder.push(RecordItem::Frame {
-                    bus: self.bus_index,
-                    dir: Direction::Tx,
-                    frame: *f,
-                    mono_ns: self.bus.now_ns(),
-                    wall_ns: self.bus.wall_ns(),
-                    source: TimestampSource::Host,
-                });
+                self.recorder.push(tx_item(self.bus_index, *f, &*self.bus));
             }
             Err(_) => {
                 self.live.send_errors.fetch_add(1, Ordering::Relaxed);
@@ -977,14 +972,7 @@ impl<N: BusNode + EmulatorEvents> EmulatorSide<N> {
                 Ok(Some(rx)) => {
                     self.live.received.fetch_add(1, Ordering::Relaxed);
                     if self.record_frames {
-                        self.recorder.push(RecordItem::Frame {
-                            bus: self.bus_index,
-                            dir: Direction::Rx,
-                            frame: rx.frame,
-                            mono_ns: rx.mono_ns,
-                            wall_ns: rx.wall_ns,
-                            source: rx.source,
-                        });
+                        self.recorder.push(rx_item(self.bus_index, &rx));
                     }
                     // Kernel stamps may precede the last physics step by a few µs.
                     t_last = t_last.max(rx.mono_ns.min(self.bus.now_ns()));
@@ -1011,14 +999,7 @@ impl<N: BusNode + EmulatorEvents> EmulatorSide<N> {
                     Ok(()) => {
                         self.live.sent.fetch_add(1, Ordering::Relaxed);
                         if self.record_frames {
-                            self.recorder.push(RecordItem::Frame {
-                                bus: self.bus_index,
-                                dir: Direction::Tx,
-                                frame: f,
-                                mono_ns: self.bus.now_ns(),
-                                wall_ns: self.bus.wall_ns(),
-                                source: TimestampSource::Host,
-                            });
+                            self.recorder.push(tx_item(self.bus_index, f, &*self.bus));
                         }
                     }
                     Err(_) => {
