@@ -336,36 +336,18 @@ fn real_main() -> Result<i32> {
                 seed,
                 stop_on_alarm: None,
             };
-            let loaded = crate::scenario::load(&opts.scenario).ok();
-            let lpv = loaded
-                .as_ref()
-                .is_some_and(|sc| sc.scenario.controller.kind == "mivida_lpv");
-            let robot = loaded
-                .as_ref()
-                .filter(|sc| crate::robot_report::applies(sc));
-            let summary = if lpv || controller.is_some() || rho_hz.is_some() {
-                rt.block_on(crate::lpv_experiment::run(
-                    crate::lpv_experiment::LpvRunOptions {
-                        run: opts,
-                        faults: fo,
-                        controller,
-                        rho_hz,
-                    },
-                ))?
-            } else if let Some(sc) = robot {
-                // The robot's report replays the run's per-cycle samples.
-                let out_dir = opts.out.clone();
-                let (summary, samples, names, _) =
-                    rt.block_on(crate::run::run_with_samples_faulted(opts, None, fo))?;
-                if let Some(p) =
-                    crate::robot_report::write(sc, &summary, &samples, &names, &out_dir)?
-                {
-                    println!("report: {}", p.display());
-                }
-                summary
-            } else {
-                rt.block_on(crate::run::run_faulted(opts, fo))?
-            };
+            let outcome = rt.block_on(crate::experiment::run(
+                crate::experiment::ExperimentOptions {
+                    run: opts,
+                    faults: fo,
+                    controller,
+                    rho_hz,
+                },
+            ))?;
+            if let Some(p) = &outcome.report {
+                println!("report: {}", p.display());
+            }
+            let summary = outcome.summary;
             println!(
                 "{} on {}: {} cycles, missed {}, jitter p99 {:.0} µs max {:.0} µs, latency p50 {:.0} µs p99 {:.0} µs, frames sent {} received {} recorded {} dropped {}",
                 summary.scenario,

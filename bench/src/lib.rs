@@ -4,7 +4,7 @@
 //! - [`graph`]: builds drivers, controller, reference and emulators from a scenario.
 //! - [`runner`]: the controller side's 1 kHz cycle and the emulator side's host loop.
 //! - [`rt`]: real-time setup of the cycle thread (mlockall, SCHED_FIFO).
-//! - [`run`]: one run end to end (buses, threads, progress, outputs).
+//! - [`run`]: one run end to end (buses, threads, progress, outputs); [`experiment`]: which run a scenario's experiment is (LPV, robot report, plain), for `bench run` and sweep points.
 //! - [`identify`]: the FRF identification experiment (`bench identify`).
 //! - [`lpv_experiment`], [`lpv_report`]: the MIVIDA LPV experiments (`bench run mivida-fixed --controller …`) and their HTML report.
 //! - [`recorder`]: the MCAP recorder behind a lock-free ring; [`export`]: candump export.
@@ -15,6 +15,7 @@ pub mod busload;
 pub mod canopen_cli;
 pub mod cli;
 pub mod design;
+pub mod experiment;
 pub mod export;
 pub mod faults;
 pub mod graph;

@@ -501,3 +501,48 @@ fn a_real_bus_sweep_runs_one_point_at_a_time() {
         "{sum}"
     );
 }
+
+/// A sweep point runs the scenario as `bench run` does, experiment included:
+/// a robot point writes the robot report beside its summary (one dispatcher,
+/// bench/src/experiment.rs), and its metrics equal the same run's by `bench run`.
+#[test]
+fn a_robot_point_writes_the_robot_report_like_bench_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let f = sweep_file(
+        dir.path(),
+        "robot",
+        "scenario = \"robot-state-feedback\"\n[set]\nduration_s = 2.0\n[[param]]\nkey = \"controller.params.r1\"\nvalues = [20.0]\n",
+    );
+    let o = bench(&["sweep", &f, "--out", s(&out), "--quiet"]);
+    assert!(o.status.code() != Some(2), "{}", text(&o));
+    let report = out.join("points/0/report.html");
+    let html = std::fs::read_to_string(&report)
+        .unwrap_or_else(|e| panic!("{}: {e}\n{}", report.display(), text(&o)));
+    assert!(html.contains("<svg"), "no plot in {}", report.display());
+    let run_out = dir.path().join("run");
+    let o = bench(&[
+        "run",
+        "robot-state-feedback",
+        "--sim-time",
+        "--duration",
+        "2",
+        "--quiet",
+        "--out",
+        s(&run_out),
+    ]);
+    assert!(o.status.code() != Some(2), "{}", text(&o));
+    assert!(run_out.join("report.html").exists(), "{}", text(&o));
+    let a = json(&out.join("points/0/summary.json"));
+    let b = json(&run_out.join("summary.json"));
+    for (name, m) in a["metrics"].as_object().unwrap() {
+        let (va, vb) = (&m["value"], &b["metrics"][name]["value"]);
+        if va.is_number() && !name.contains("missed") && !name.contains("tet") {
+            let (x, y) = (va.as_f64().unwrap(), vb.as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-12 * x.abs().max(1.0),
+                "{name}: point {x} vs run {y}"
+            );
+        }
+    }
+}

@@ -155,9 +155,6 @@ pub fn run_point(plan: &Plan, out: &Path, index: usize) -> Result<PointRecord, S
         seed: None,
         stop_on_alarm: None,
     };
-    let lpv = plan.scenario.scenario.controller.kind == "mivida_lpv"
-        || setup.run.controller.is_some()
-        || setup.run.rho_hz.is_some();
     let t0 = std::time::Instant::now();
     let result = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -165,19 +162,16 @@ pub fn run_point(plan: &Plan, out: &Path, index: usize) -> Result<PointRecord, S
         .build()
         .map_err(|e| crate::BenchError::Io(format!("cannot start the orchestration runtime: {e}")))
         .and_then(|rt| {
-            if lpv {
-                rt.block_on(crate::lpv_experiment::run(
-                    crate::lpv_experiment::LpvRunOptions {
-                        run: opts,
-                        faults: fo,
-                        controller: setup.run.controller.as_ref().map(PathBuf::from),
-                        rho_hz: setup.run.rho_hz,
-                    },
-                ))
-            } else {
-                rt.block_on(crate::run::run_faulted(opts, fo))
-            }
-        });
+            rt.block_on(crate::experiment::run(
+                crate::experiment::ExperimentOptions {
+                    run: opts,
+                    faults: fo,
+                    controller: setup.run.controller.as_ref().map(PathBuf::from),
+                    rho_hz: setup.run.rho_hz,
+                },
+            ))
+        })
+        .map(|o| o.summary);
     let mut rec = PointRecord {
         schema: POINT_SCHEMA.into(),
         index,
