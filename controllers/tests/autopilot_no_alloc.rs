@@ -1,35 +1,12 @@
 //! The autopilot's hot path (`process`, with the law-(26) interpolation's
-//! Cholesky solve inside an overlap) never allocates: counted with a wrapping
-//! global allocator.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+//! Cholesky solve inside an overlap) never allocates: counted on the test's
+//! thread with `allocation_counter::measure`.
 
 use controllers::autopilot::{
     AutopilotController, AutopilotTables, LocalGains, MatS, MatSY, MatYS, PlantNode, RowS,
     Schedule, VecS,
 };
 use controllers::Controller;
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        System.realloc(p, l, n)
-    }
-}
-
-#[global_allocator]
-static A: Counting = Counting;
 
 fn node(mach: f64) -> PlantNode {
     PlantNode {
@@ -78,19 +55,21 @@ fn process_does_not_allocate_across_an_overlap() {
         let mut c = AutopilotController::new(t).unwrap();
         c.start();
         let mut u = [0.0];
-        let before = ALLOCS.load(Ordering::SeqCst);
-        for k in 0..3000 {
-            let t = k as f64 * 1e-3;
-            let mach = 3.0 - 0.5 * t;
-            let r = if t > 0.5 { -5.0 } else { 0.0 };
-            c.process(t, &[r], &[-1.0 + 0.1 * u[0], 0.01, mach], &mut u);
-        }
-        let after = ALLOCS.load(Ordering::SeqCst);
-        assert_eq!(
-            after - before,
-            0,
-            "allocations on the hot path ({schedule:?})"
+        // The counter is live in this binary (a zero below is not vacuous).
+        assert!(
+            allocation_counter::measure(|| drop(std::hint::black_box(vec![0u8; 8]))).count_total
+                > 0
         );
+        let n = allocation_counter::measure(|| {
+            for k in 0..3000 {
+                let t = k as f64 * 1e-3;
+                let mach = 3.0 - 0.5 * t;
+                let r = if t > 0.5 { -5.0 } else { 0.0 };
+                c.process(t, &[r], &[-1.0 + 0.1 * u[0], 0.01, mach], &mut u);
+            }
+        })
+        .count_total;
+        assert_eq!(n, 0, "allocations on the hot path ({schedule:?})");
         assert!(u[0].is_finite() && u[0].abs() <= 0.5);
     }
 }

@@ -1,5 +1,5 @@
 //! The MIVIDA LPV controller (controllers::lpv::mivida_lpv): `process` never
-//! allocates (counted per thread with a wrapping global allocator, through
+//! allocates (counted on the test's thread with `allocation_counter::measure`, through
 //! every mode: open loop, ramp, closed, hold, reset, back-off, off), and the
 //! safety logic keeps an unstable K from ever running open loop.
 
@@ -8,36 +8,8 @@ use controllers::lpv::mivida_lpv::{
     EstimatorParams, LpvTrace, MividaLpvController, MividaLpvParams, Mode, SafetyParams,
 };
 use controllers::Controller;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::f64::consts::PI;
 use std::sync::Arc;
-
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        System.realloc(p, l, n)
-    }
-}
-
-#[global_allocator]
-static A: Counting = Counting;
-
-fn allocs() -> usize {
-    ALLOCS.with(|c| c.get())
-}
 
 /// Diagonal law of order 2: K = x₀ / (1 − p z⁻¹)-ish per axis; `p` > 1 makes K unstable.
 fn file(p: f64, limit: f64) -> LpvControllerFile {
@@ -256,19 +228,24 @@ fn process_never_allocates() {
     let mut u = [0.0; 3];
     let mut seq = 0.0;
     let mut modes = [false; 7];
-    let before = allocs();
-    for k in 0..8_000 {
-        let t = k as f64 * 1e-3;
-        // Every 2 s, frames stop for 10 cycles.
-        if k % 2000 >= 10 {
-            seq += 1.0;
+    // The counter is live in this binary (a zero below is not vacuous).
+    assert!(
+        allocation_counter::measure(|| drop(std::hint::black_box(vec![0u8; 8]))).count_total > 0
+    );
+    let n = allocation_counter::measure(|| {
+        for k in 0..8_000 {
+            let t = k as f64 * 1e-3;
+            // Every 2 s, frames stop for 10 cycles.
+            if k % 2000 >= 10 {
+                seq += 1.0;
+            }
+            a.process(t, &[], &state(t, seq), &mut u);
+            modes[a.mode() as usize] = true;
+            b.process(t, &[], &state(t, k as f64), &mut u);
+            modes[b.mode() as usize] = true;
         }
-        a.process(t, &[], &state(t, seq), &mut u);
-        modes[a.mode() as usize] = true;
-        b.process(t, &[], &state(t, k as f64), &mut u);
-        modes[b.mode() as usize] = true;
-    }
-    let n = allocs() - before;
+    })
+    .count_total;
     assert_eq!(n, 0, "process allocated {n} times");
     assert!(modes.iter().all(|m| *m), "every mode visited: {modes:?}");
     assert_eq!(trace.len(), 8_000);

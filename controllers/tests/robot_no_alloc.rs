@@ -1,33 +1,10 @@
 //! The robot controllers' hot path (`process`: tracking with shadow, output
 //! feedback with the observer's window and eigen-solve, regulation with its
-//! spread-out sweep) never allocates: counted with a wrapping global allocator.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+//! spread-out sweep) never allocates: counted on the test's thread with `allocation_counter::measure`.
 
 use controllers::robot::controller::{RobotTrackingController, RobotTrackingParams};
 use controllers::robot::regulation_controller::{RobotRegulationController, RobotRegulationParams};
 use controllers::Controller;
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        System.realloc(p, l, n)
-    }
-}
-
-#[global_allocator]
-static A: Counting = Counting;
 
 fn tracking(feedback: &str) -> RobotTrackingParams {
     RobotTrackingParams {
@@ -61,17 +38,22 @@ fn count(c: &mut dyn Controller) -> usize {
     c.start();
     let mut pose = [-2.0, -1.0, 1.2626, 0.0];
     let mut u = [0.0; 2];
-    let before = ALLOCS.load(Ordering::SeqCst);
-    for k in 0..4000 {
-        let t = k as f64 * 1e-3;
-        c.process(t, &[], &pose, &mut u);
-        let v = 0.1 * u[0];
-        pose[0] += 1e-3 * v * pose[2].cos();
-        pose[1] += 1e-3 * v * pose[2].sin();
-        pose[2] += 1e-3 * v * pose[3].tan() / 0.5;
-        pose[3] = (pose[3] + 1e-3 * u[1]).clamp(-1.4, 1.4);
-    }
-    let n = ALLOCS.load(Ordering::SeqCst) - before;
+    // The counter is live in this binary (a zero below is not vacuous).
+    assert!(
+        allocation_counter::measure(|| drop(std::hint::black_box(vec![0u8; 8]))).count_total > 0
+    );
+    let n = allocation_counter::measure(|| {
+        for k in 0..4000 {
+            let t = k as f64 * 1e-3;
+            c.process(t, &[], &pose, &mut u);
+            let v = 0.1 * u[0];
+            pose[0] += 1e-3 * v * pose[2].cos();
+            pose[1] += 1e-3 * v * pose[2].sin();
+            pose[2] += 1e-3 * v * pose[3].tan() / 0.5;
+            pose[3] = (pose[3] + 1e-3 * u[1]).clamp(-1.4, 1.4);
+        }
+    })
+    .count_total as usize;
     assert!(u.iter().all(|v| v.is_finite()));
     n
 }

@@ -1,45 +1,11 @@
 //! House rule: a `FaultLayer`'s `send`, `recv_until`, `sleep_until` and
 //! `drain_log` do not allocate, with every frame fault active at once.
-//! A counting global allocator checks it over 300 cycles in virtual time.
+//! `allocation_counter::measure` counts on the test's thread over 300 cycles in virtual time.
 
 use drivers::fault::{FaultLayer, FaultLayerConfig, FaultSpec, Side};
 use drivers::protocol::{FinCmd, FinFb};
 use drivers::transport::sim::{SimBus, SimBusConfig};
 use drivers::CanBus;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Count only on the test's own thread (the harness allocates on its own).
-    static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn count() {
-    if ON.with(|c| c.get()) {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator, only counting calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        System.realloc(ptr, layout, new_size)
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 const MS: u64 = 1_000_000;
 
@@ -89,16 +55,19 @@ fn the_layer_does_not_allocate_on_the_hot_path() {
     for k in 0..10 {
         cycle(k, &mut c, &mut records, &mut received);
     }
-    ON.with(|c| c.set(true));
-    let before = ALLOCS.load(Ordering::Relaxed);
-    for k in 10..300 {
-        cycle(k, &mut c, &mut records, &mut received);
-        if c.take_restart_request() {
-            restarts += 1;
+    // The counter is live in this binary (a zero below is not vacuous).
+    assert!(
+        allocation_counter::measure(|| drop(std::hint::black_box(vec![0u8; 8]))).count_total > 0
+    );
+    let allocs = allocation_counter::measure(|| {
+        for k in 10..300 {
+            cycle(k, &mut c, &mut records, &mut received);
+            if c.take_restart_request() {
+                restarts += 1;
+            }
         }
-    }
-    let allocs = ALLOCS.load(Ordering::Relaxed) - before;
-    ON.with(|c| c.set(false));
+    })
+    .count_total;
     assert_eq!(allocs, 0, "{allocs} allocations in 290 cycles");
     assert!(records > 100, "only {records} injections logged");
     assert!(received > 200, "only {received} frames received");

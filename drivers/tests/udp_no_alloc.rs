@@ -1,44 +1,10 @@
 //! House rule: `send` and `recv_until` on the UDP bus do not allocate.
-//! A counting global allocator checks it over 200 frames of every kind.
+//! `allocation_counter::measure` counts on the test's thread over 200 frames of every kind.
 
 use drivers::bus::CanBus;
 use drivers::frame::CanFrame;
 use drivers::transport::udp::{UdpBus, UdpConfig};
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::net::{IpAddr, Ipv4Addr};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Count only on the test's own thread (the harness allocates on its own).
-    static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn count() {
-    if ON.try_with(|c| c.get()).unwrap_or(false) {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator, only counting calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        System.realloc(ptr, layout, new_size)
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 #[test]
 fn send_and_recv_do_not_allocate() {
@@ -60,22 +26,24 @@ fn send_and_recv_do_not_allocate() {
     a.send(&frames[0]).unwrap();
     b.recv_until(b.now_ns() + 1_000_000_000).unwrap().unwrap();
 
-    ON.with(|c| c.set(true));
-
-    let before = ALLOCS.load(Ordering::Relaxed);
     let mut received = 0usize;
-    for i in 0..200 {
-        let f = &frames[i % frames.len()];
-        a.send(f).unwrap();
-        let rx = b.recv_until(b.now_ns() + 1_000_000_000).unwrap();
-        if rx.is_some_and(|rx| rx.frame == *f) {
-            received += 1;
+    // The counter is live in this binary (a zero below is not vacuous).
+    assert!(
+        allocation_counter::measure(|| drop(std::hint::black_box(vec![0u8; 8]))).count_total > 0
+    );
+    let allocs = allocation_counter::measure(|| {
+        for i in 0..200 {
+            let f = &frames[i % frames.len()];
+            a.send(f).unwrap();
+            let rx = b.recv_until(b.now_ns() + 1_000_000_000).unwrap();
+            if rx.is_some_and(|rx| rx.frame == *f) {
+                received += 1;
+            }
+            // A deadline-bounded poll that finds nothing (own frames are dropped).
+            assert!(a.recv_until(a.now_ns() + 100_000).unwrap().is_none());
         }
-        // A deadline-bounded poll that finds nothing (own frames are dropped).
-        assert!(a.recv_until(a.now_ns() + 100_000).unwrap().is_none());
-    }
-    let allocs = ALLOCS.load(Ordering::Relaxed) - before;
-    ON.with(|c| c.set(false));
+    })
+    .count_total;
     assert_eq!(received, 200);
     assert_eq!(
         allocs, 0,
@@ -102,19 +70,22 @@ fn malformed_datagrams_do_not_allocate() {
     raw.send_to(bad[0], (group, port)).unwrap();
     assert!(b.recv_until(b.now_ns() + 1_000_000_000).is_err());
 
-    ON.with(|c| c.set(true));
-    let before = ALLOCS.load(Ordering::Relaxed);
     let mut reported = 0usize;
-    for i in 0..200 {
-        raw.send_to(bad[i % bad.len()], (group, port)).unwrap();
-        if let Err(drivers::bus::BusError::Malformed { .. }) =
-            b.recv_until(b.now_ns() + 1_000_000_000)
-        {
-            reported += 1;
+    // The counter is live in this binary (a zero below is not vacuous).
+    assert!(
+        allocation_counter::measure(|| drop(std::hint::black_box(vec![0u8; 8]))).count_total > 0
+    );
+    let allocs = allocation_counter::measure(|| {
+        for i in 0..200 {
+            raw.send_to(bad[i % bad.len()], (group, port)).unwrap();
+            if let Err(drivers::bus::BusError::Malformed { .. }) =
+                b.recv_until(b.now_ns() + 1_000_000_000)
+            {
+                reported += 1;
+            }
         }
-    }
-    let allocs = ALLOCS.load(Ordering::Relaxed) - before;
-    ON.with(|c| c.set(false));
+    })
+    .count_total;
     assert_eq!(reported, 200);
     assert_eq!(
         allocs, 0,

@@ -1,9 +1,6 @@
 //! The CANopen cycle (SYNC, RPDO, TPDO on the emulated CiA 402 drive; decode
-//! and encode in the bench-side driver) never allocates: counted with a
-//! wrapping global allocator.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+//! and encode in the bench-side driver) never allocates: counted on the test's
+//! thread with `allocation_counter::measure`.
 
 use drivers::canopen::cia402::State;
 use drivers::canopen::drive_driver::{Cia402VelocityDriver, MotorRole};
@@ -12,38 +9,6 @@ use drivers::frame::{CanFrame, RxFrame, TimestampSource};
 use drivers::{BusNode, Outbox};
 use plant_emulators::canopen::{drive_node, DriveParams};
 use plant_emulators::robot::motor::MotorParams;
-
-struct Counting;
-// Per thread: the tests of this file run in parallel and must not see each
-// other's allocations.
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocs() -> usize {
-    ALLOCS.with(|c| c.get())
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        count();
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        count();
-        System.realloc(p, l, n)
-    }
-}
-
-#[global_allocator]
-static A: Counting = Counting;
 
 #[test]
 fn canopen_cycle_does_not_allocate() {
@@ -72,11 +37,7 @@ fn canopen_cycle_does_not_allocate() {
     dev.advance_to(0, &mut out);
     dev.on_frame(&rx(CanFrame::new(0, &[1, 3]).unwrap(), 0), &mut out);
     out.clear();
-    let mut before = 0;
-    for k in 0..3000u64 {
-        if k == 100 {
-            before = allocs(); // after the first cycles (power-up) are through
-        }
+    let mut cycle = |k: u64| {
         let t = k * 1_000_000;
         dev.advance_to(t, &mut out);
         drv.begin_cycle();
@@ -93,9 +54,15 @@ fn canopen_cycle_does_not_allocate() {
             dev.on_frame(&rx(*f, t + 200_000), &mut out);
         }
         cmd_out.clear();
-    }
-    let after = allocs();
-    assert_eq!(after - before, 0, "allocations on the CANopen cycle");
+    };
+    // Counted after the first cycles (power-up) are through.
+    (0..100).for_each(&mut cycle);
+    // The counter is live in this binary (a zero below is not vacuous).
+    assert!(
+        allocation_counter::measure(|| drop(std::hint::black_box(vec![0u8; 8]))).count_total > 0
+    );
+    let n = allocation_counter::measure(|| (100..3000).for_each(&mut cycle)).count_total;
+    assert_eq!(n, 0, "allocations on the CANopen cycle");
     // Disabled: quick stop to switch on disabled, then held in ready to switch on.
     assert_eq!(drv.drive_state(), Some(State::ReadyToSwitchOn));
     assert_eq!(state[2], 1.0, "drive_safe_state");
