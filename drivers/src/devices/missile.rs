@@ -2,9 +2,9 @@
 //! air-data computer (MISSILE_AIR_DATA in); neither takes commands. The fin is
 //! driven by the ordinary [`super::FinServoDriver`].
 
-use super::{flag, put, DeviceDriver, DriverHealth, RxOutcome, RxTracker};
-use crate::frame::RxFrame;
-use crate::node::Outbox;
+use super::e2e::{E2eDriver, E2eProfile};
+use super::{flag, put};
+use crate::frame::CanFrame;
 use crate::protocol::{MissileAirData, MissileImu, ProtocolError};
 
 /// State slots: normal acceleration ahead of the c.g. (in g, 9.80665 m/s²,
@@ -17,130 +17,63 @@ const IMU_RX: &[u32] = &[MissileImu::ID];
 const AIR_STATE: &[&str] = &["mach", "dyn_pressure_pa", "air_data_valid"];
 const AIR_RX: &[u32] = &[MissileAirData::ID];
 
+/// The inertial unit's mapping: MISSILE_IMU into the state slots; no commands.
+#[derive(Debug, Clone, Copy)]
+pub struct MissileImuProfile;
+
 /// Drives the missile inertial unit: decodes MISSILE_IMU (E2E checked).
-#[derive(Debug, Clone)]
-pub struct MissileImuDriver {
-    name: String,
-    rx: RxTracker,
-    last: Option<MissileImu>,
+pub type MissileImuDriver = E2eDriver<MissileImuProfile>;
+
+impl E2eProfile for MissileImuProfile {
+    const STATE: &'static [&'static str] = IMU_STATE;
+    const COMMANDS: &'static [&'static str] = &[];
+    const RX: &'static [u32] = IMU_RX;
+    type Feedback = MissileImu;
+    fn decode(_index: usize, frame: &CanFrame) -> Result<(MissileImu, u8), ProtocolError> {
+        MissileImu::decode(frame)
+    }
+    fn put(m: &MissileImu, state: &mut [f64]) {
+        put(state, 0, m.normal_accel_g);
+        put(state, 1, m.pitch_rate_radps);
+        put(state, 2, flag(m.imu_saturated));
+    }
+    fn encode(_commands: &[f64], _counter: u8) -> Option<CanFrame> {
+        None
+    }
+    fn safe(_commands: &mut [f64]) {}
 }
 
-impl MissileImuDriver {
-    /// A driver named `name`, no sample seen yet.
-    pub fn new(name: impl Into<String>) -> Self {
-        MissileImuDriver {
-            name: name.into(),
-            rx: RxTracker::default(),
-            last: None,
-        }
-    }
-    /// The last accepted sample.
-    pub fn last_sample(&self) -> Option<MissileImu> {
-        self.last
-    }
-}
-
-impl DeviceDriver for MissileImuDriver {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn state_names(&self) -> &'static [&'static str] {
-        IMU_STATE
-    }
-    fn command_names(&self) -> &'static [&'static str] {
-        &[]
-    }
-    fn rx_ids(&self) -> &'static [u32] {
-        IMU_RX
-    }
-    fn begin_cycle(&mut self) {
-        self.rx.begin_cycle();
-    }
-    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
-        let (m, counter) = MissileImu::decode(&rx.frame).inspect_err(|e| self.rx.error(e))?;
-        let outcome = self.rx.accept(counter);
-        if outcome != RxOutcome::Repeated {
-            put(state, 0, m.normal_accel_g);
-            put(state, 1, m.pitch_rate_radps);
-            put(state, 2, flag(m.imu_saturated));
-            self.last = Some(m);
-        }
-        Ok(outcome)
-    }
-    fn cycle_complete(&self) -> bool {
-        self.rx.complete()
-    }
-    fn end_rx(&mut self) -> DriverHealth {
-        self.rx.end_rx()
-    }
-    fn encode_commands(&mut self, _commands: &[f64], _out: &mut Outbox) {}
-    fn safe_commands(&self, _commands: &mut [f64]) {}
-}
+/// The air-data computer's mapping: MISSILE_AIR_DATA into the state slots; no commands.
+#[derive(Debug, Clone, Copy)]
+pub struct MissileAirDataProfile;
 
 /// Drives the missile air-data computer: decodes MISSILE_AIR_DATA (E2E checked).
-#[derive(Debug, Clone)]
-pub struct MissileAirDataDriver {
-    name: String,
-    rx: RxTracker,
-    last: Option<MissileAirData>,
-}
+pub type MissileAirDataDriver = E2eDriver<MissileAirDataProfile>;
 
-impl MissileAirDataDriver {
-    /// A driver named `name`, no sample seen yet.
-    pub fn new(name: impl Into<String>) -> Self {
-        MissileAirDataDriver {
-            name: name.into(),
-            rx: RxTracker::default(),
-            last: None,
-        }
+impl E2eProfile for MissileAirDataProfile {
+    const STATE: &'static [&'static str] = AIR_STATE;
+    const COMMANDS: &'static [&'static str] = &[];
+    const RX: &'static [u32] = AIR_RX;
+    type Feedback = MissileAirData;
+    fn decode(_index: usize, frame: &CanFrame) -> Result<(MissileAirData, u8), ProtocolError> {
+        MissileAirData::decode(frame)
     }
-    /// The last accepted sample.
-    pub fn last_sample(&self) -> Option<MissileAirData> {
-        self.last
+    fn put(m: &MissileAirData, state: &mut [f64]) {
+        put(state, 0, m.mach);
+        put(state, 1, m.dyn_pressure_pa);
+        put(state, 2, flag(m.air_data_valid));
     }
-}
-
-impl DeviceDriver for MissileAirDataDriver {
-    fn name(&self) -> &str {
-        &self.name
+    fn encode(_commands: &[f64], _counter: u8) -> Option<CanFrame> {
+        None
     }
-    fn state_names(&self) -> &'static [&'static str] {
-        AIR_STATE
-    }
-    fn command_names(&self) -> &'static [&'static str] {
-        &[]
-    }
-    fn rx_ids(&self) -> &'static [u32] {
-        AIR_RX
-    }
-    fn begin_cycle(&mut self) {
-        self.rx.begin_cycle();
-    }
-    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
-        let (m, counter) = MissileAirData::decode(&rx.frame).inspect_err(|e| self.rx.error(e))?;
-        let outcome = self.rx.accept(counter);
-        if outcome != RxOutcome::Repeated {
-            put(state, 0, m.mach);
-            put(state, 1, m.dyn_pressure_pa);
-            put(state, 2, flag(m.air_data_valid));
-            self.last = Some(m);
-        }
-        Ok(outcome)
-    }
-    fn cycle_complete(&self) -> bool {
-        self.rx.complete()
-    }
-    fn end_rx(&mut self) -> DriverHealth {
-        self.rx.end_rx()
-    }
-    fn encode_commands(&mut self, _commands: &[f64], _out: &mut Outbox) {}
-    fn safe_commands(&self, _commands: &mut [f64]) {}
+    fn safe(_commands: &mut [f64]) {}
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::frame::{CanFrame, RxFrame, TimestampSource};
+    use crate::devices::{DeviceDriver, RxOutcome};
+    use crate::frame::{RxFrame, TimestampSource};
 
     fn rx(frame: CanFrame) -> RxFrame {
         RxFrame {

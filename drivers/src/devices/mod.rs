@@ -23,17 +23,22 @@
 //! command counts as true when it is `>= 0.5`.
 
 mod accelerometer;
+pub mod e2e;
 mod fin_servo;
 pub mod missile;
 pub mod mivida;
 mod robot;
 mod sync_master;
 
-pub use accelerometer::AccelerometerDriver;
-pub use fin_servo::FinServoDriver;
+pub use accelerometer::{AccelerometerDriver, AccelerometerProfile};
+pub use e2e::{E2eDriver, E2eProfile};
+pub use fin_servo::{FinServoDriver, FinServoProfile};
 pub use missile::{MissileAirDataDriver, MissileImuDriver};
 pub use mivida::{MividaAccelDriver, MividaPmaDriver};
-pub use robot::{RobotDriveDriver, RobotPoseDriver, RobotSteerDriver};
+pub use robot::{
+    RobotDriveDriver, RobotDriveProfile, RobotPoseDriver, RobotPoseMessage, RobotPoseProfile,
+    RobotSteerDriver, RobotSteerProfile,
+};
 pub use sync_master::SyncMaster;
 
 use crate::bus::CanBus;

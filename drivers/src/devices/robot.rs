@@ -6,9 +6,9 @@
 //! A non-finite or missing rate command sends the safe command (enable off,
 //! rate 0); the runner sets `drive_enable` / `steer_enable` for the run.
 
-use super::{flag, put, DeviceDriver, DriverHealth, RxOutcome, RxTracker};
-use crate::frame::RxFrame;
-use crate::node::Outbox;
+use super::e2e::{enable_and_set_point, safe_set_point, E2eDriver, E2eProfile};
+use super::{flag, put};
+use crate::frame::CanFrame;
 use crate::protocol::{
     ProtocolError, RobotDriveCmd, RobotDriveFb, RobotPoseAng, RobotPoseXy, RobotSteerCmd,
     RobotSteerFb,
@@ -39,242 +39,133 @@ const POSE_STATE: &[&str] = &[
 ];
 const POSE_RX: &[u32] = &[RobotPoseXy::ID, RobotPoseAng::ID];
 
+/// The drive-wheel motor's mapping: ROBOT_DRIVE_FB in, ROBOT_DRIVE_CMD out.
+#[derive(Debug, Clone, Copy)]
+pub struct RobotDriveProfile;
+
 /// The drive-wheel motor: state `wheel_counts` (encoder), `wheel_rate_radps`,
 /// `drive_safe_state`, `drive_at_limit`; commands `wheel_rate_cmd_radps`,
 /// `drive_enable`.
-#[derive(Debug, Clone)]
-pub struct RobotDriveDriver {
-    name: String,
-    rx: RxTracker,
-    tx_counter: u8,
-}
+pub type RobotDriveDriver = E2eDriver<RobotDriveProfile>;
 
-impl RobotDriveDriver {
-    /// A driver named `name`.
-    pub fn new(name: impl Into<String>) -> Self {
-        RobotDriveDriver {
-            name: name.into(),
-            rx: RxTracker::default(),
-            tx_counter: 0,
-        }
+impl E2eProfile for RobotDriveProfile {
+    const STATE: &'static [&'static str] = DRIVE_STATE;
+    const COMMANDS: &'static [&'static str] = DRIVE_CMD;
+    const RX: &'static [u32] = DRIVE_RX;
+    type Feedback = RobotDriveFb;
+    fn decode(_index: usize, frame: &CanFrame) -> Result<(RobotDriveFb, u8), ProtocolError> {
+        RobotDriveFb::decode(frame)
     }
-}
-
-impl DeviceDriver for RobotDriveDriver {
-    fn name(&self) -> &str {
-        &self.name
+    fn put(fb: &RobotDriveFb, state: &mut [f64]) {
+        put(state, 0, fb.wheel_counts);
+        put(state, 1, fb.wheel_rate_radps);
+        put(state, 2, flag(fb.drive_safe_state));
+        put(state, 3, flag(fb.drive_at_limit));
     }
-    fn state_names(&self) -> &'static [&'static str] {
-        DRIVE_STATE
-    }
-    fn command_names(&self) -> &'static [&'static str] {
-        DRIVE_CMD
-    }
-    fn rx_ids(&self) -> &'static [u32] {
-        DRIVE_RX
-    }
-    fn begin_cycle(&mut self) {
-        self.rx.begin_cycle();
-    }
-    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
-        let (fb, counter) = RobotDriveFb::decode(&rx.frame).inspect_err(|e| self.rx.error(e))?;
-        let outcome = self.rx.accept(counter);
-        if outcome != RxOutcome::Repeated {
-            put(state, 0, fb.wheel_counts);
-            put(state, 1, fb.wheel_rate_radps);
-            put(state, 2, flag(fb.drive_safe_state));
-            put(state, 3, flag(fb.drive_at_limit));
-        }
-        Ok(outcome)
-    }
-    fn cycle_complete(&self) -> bool {
-        self.rx.complete()
-    }
-    fn end_rx(&mut self) -> DriverHealth {
-        self.rx.end_rx()
-    }
-    fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
-        let rate = commands.first().copied().unwrap_or(f64::NAN);
-        let enable = commands.get(1).copied().unwrap_or(0.0);
-        let cmd = if rate.is_finite() {
-            RobotDriveCmd {
-                drive_enable: enable >= 0.5,
-                wheel_rate_cmd_radps: rate,
-            }
-        } else {
-            RobotDriveCmd {
-                drive_enable: false,
-                wheel_rate_cmd_radps: 0.0,
-            }
+    fn encode(commands: &[f64], counter: u8) -> Option<CanFrame> {
+        let (drive_enable, wheel_rate_cmd_radps) = enable_and_set_point(commands);
+        let cmd = RobotDriveCmd {
+            drive_enable,
+            wheel_rate_cmd_radps,
         };
-        out.push(cmd.encode(self.tx_counter));
-        self.tx_counter = (self.tx_counter + 1) % crate::protocol::e2e::COUNTER_MODULUS;
+        Some(cmd.encode(counter))
     }
-    fn safe_commands(&self, commands: &mut [f64]) {
-        put(commands, 0, 0.0);
-        put(commands, 1, 0.0);
+    fn safe(commands: &mut [f64]) {
+        safe_set_point(commands);
     }
 }
+
+/// The steering motor's mapping: ROBOT_STEER_FB in, ROBOT_STEER_CMD out.
+#[derive(Debug, Clone, Copy)]
+pub struct RobotSteerProfile;
 
 /// The steering motor: state `steer_counts` (encoder on the steering axis),
 /// `steer_rate_radps`, `steer_safe_state`, `steer_at_limit`; commands
 /// `steer_rate_cmd_radps`, `steer_enable`.
-#[derive(Debug, Clone)]
-pub struct RobotSteerDriver {
-    name: String,
-    rx: RxTracker,
-    tx_counter: u8,
-}
+pub type RobotSteerDriver = E2eDriver<RobotSteerProfile>;
 
-impl RobotSteerDriver {
-    /// A driver named `name`.
-    pub fn new(name: impl Into<String>) -> Self {
-        RobotSteerDriver {
-            name: name.into(),
-            rx: RxTracker::default(),
-            tx_counter: 0,
-        }
+impl E2eProfile for RobotSteerProfile {
+    const STATE: &'static [&'static str] = STEER_STATE;
+    const COMMANDS: &'static [&'static str] = STEER_CMD;
+    const RX: &'static [u32] = STEER_RX;
+    type Feedback = RobotSteerFb;
+    fn decode(_index: usize, frame: &CanFrame) -> Result<(RobotSteerFb, u8), ProtocolError> {
+        RobotSteerFb::decode(frame)
     }
-}
-
-impl DeviceDriver for RobotSteerDriver {
-    fn name(&self) -> &str {
-        &self.name
+    fn put(fb: &RobotSteerFb, state: &mut [f64]) {
+        put(state, 0, fb.steer_counts);
+        put(state, 1, fb.steer_rate_radps);
+        put(state, 2, flag(fb.steer_safe_state));
+        put(state, 3, flag(fb.steer_at_limit));
     }
-    fn state_names(&self) -> &'static [&'static str] {
-        STEER_STATE
-    }
-    fn command_names(&self) -> &'static [&'static str] {
-        STEER_CMD
-    }
-    fn rx_ids(&self) -> &'static [u32] {
-        STEER_RX
-    }
-    fn begin_cycle(&mut self) {
-        self.rx.begin_cycle();
-    }
-    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
-        let (fb, counter) = RobotSteerFb::decode(&rx.frame).inspect_err(|e| self.rx.error(e))?;
-        let outcome = self.rx.accept(counter);
-        if outcome != RxOutcome::Repeated {
-            put(state, 0, fb.steer_counts);
-            put(state, 1, fb.steer_rate_radps);
-            put(state, 2, flag(fb.steer_safe_state));
-            put(state, 3, flag(fb.steer_at_limit));
-        }
-        Ok(outcome)
-    }
-    fn cycle_complete(&self) -> bool {
-        self.rx.complete()
-    }
-    fn end_rx(&mut self) -> DriverHealth {
-        self.rx.end_rx()
-    }
-    fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
-        let rate = commands.first().copied().unwrap_or(f64::NAN);
-        let enable = commands.get(1).copied().unwrap_or(0.0);
-        let cmd = if rate.is_finite() {
-            RobotSteerCmd {
-                steer_enable: enable >= 0.5,
-                steer_rate_cmd_radps: rate,
-            }
-        } else {
-            RobotSteerCmd {
-                steer_enable: false,
-                steer_rate_cmd_radps: 0.0,
-            }
+    fn encode(commands: &[f64], counter: u8) -> Option<CanFrame> {
+        let (steer_enable, steer_rate_cmd_radps) = enable_and_set_point(commands);
+        let cmd = RobotSteerCmd {
+            steer_enable,
+            steer_rate_cmd_radps,
         };
-        out.push(cmd.encode(self.tx_counter));
-        self.tx_counter = (self.tx_counter + 1) % crate::protocol::e2e::COUNTER_MODULUS;
+        Some(cmd.encode(counter))
     }
-    fn safe_commands(&self, commands: &mut [f64]) {
-        put(commands, 0, 0.0);
-        put(commands, 1, 0.0);
+    fn safe(commands: &mut [f64]) {
+        safe_set_point(commands);
     }
+}
+
+/// The pose sensor's mapping: ROBOT_POSE_XY and ROBOT_POSE_ANG in, each
+/// E2E checked on its own; no commands.
+#[derive(Debug, Clone, Copy)]
+pub struct RobotPoseProfile;
+
+/// One of the pose sensor's two messages.
+#[derive(Debug, Clone, Copy)]
+pub enum RobotPoseMessage {
+    /// Position and validity.
+    Xy(RobotPoseXy),
+    /// Heading and steering angle.
+    Ang(RobotPoseAng),
 }
 
 /// The pose sensor: state `pose_x_m`, `pose_y_m`, `pose_theta_rad`,
 /// `pose_steer_rad`, `pose_valid`; fresh when both frames arrived.
-#[derive(Debug, Clone)]
-pub struct RobotPoseDriver {
-    name: String,
-    xy: RxTracker,
-    ang: RxTracker,
-}
+pub type RobotPoseDriver = E2eDriver<RobotPoseProfile>;
 
-impl RobotPoseDriver {
-    /// A driver named `name`.
-    pub fn new(name: impl Into<String>) -> Self {
-        RobotPoseDriver {
-            name: name.into(),
-            xy: RxTracker::default(),
-            ang: RxTracker::default(),
+impl E2eProfile for RobotPoseProfile {
+    const STATE: &'static [&'static str] = POSE_STATE;
+    const COMMANDS: &'static [&'static str] = &[];
+    const RX: &'static [u32] = POSE_RX;
+    type Feedback = RobotPoseMessage;
+    fn decode(index: usize, frame: &CanFrame) -> Result<(RobotPoseMessage, u8), ProtocolError> {
+        if index == 0 {
+            RobotPoseXy::decode(frame).map(|(m, c)| (RobotPoseMessage::Xy(m), c))
+        } else {
+            RobotPoseAng::decode(frame).map(|(m, c)| (RobotPoseMessage::Ang(m), c))
         }
     }
-}
-
-impl DeviceDriver for RobotPoseDriver {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn state_names(&self) -> &'static [&'static str] {
-        POSE_STATE
-    }
-    fn command_names(&self) -> &'static [&'static str] {
-        &[]
-    }
-    fn rx_ids(&self) -> &'static [u32] {
-        POSE_RX
-    }
-    fn begin_cycle(&mut self) {
-        self.xy.begin_cycle();
-        self.ang.begin_cycle();
-    }
-    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
-        if rx.frame.id() == RobotPoseXy::ID {
-            let (m, counter) = RobotPoseXy::decode(&rx.frame).inspect_err(|e| self.xy.error(e))?;
-            let outcome = self.xy.accept(counter);
-            if outcome != RxOutcome::Repeated {
+    fn put(m: &RobotPoseMessage, state: &mut [f64]) {
+        match m {
+            RobotPoseMessage::Xy(m) => {
                 put(state, 0, m.pose_x_m);
                 put(state, 1, m.pose_y_m);
                 put(state, 4, flag(m.pose_valid));
             }
-            Ok(outcome)
-        } else {
-            let (m, counter) =
-                RobotPoseAng::decode(&rx.frame).inspect_err(|e| self.ang.error(e))?;
-            let outcome = self.ang.accept(counter);
-            if outcome != RxOutcome::Repeated {
+            RobotPoseMessage::Ang(m) => {
                 put(state, 2, m.pose_theta_rad);
                 put(state, 3, m.pose_steer_rad);
             }
-            Ok(outcome)
         }
     }
-    fn cycle_complete(&self) -> bool {
-        self.xy.complete() && self.ang.complete()
+    fn encode(_commands: &[f64], _counter: u8) -> Option<CanFrame> {
+        None
     }
-    fn end_rx(&mut self) -> DriverHealth {
-        let a = self.xy.end_rx();
-        let b = self.ang.end_rx();
-        DriverHealth {
-            fresh: a.fresh && b.fresh,
-            stale_cycles: a.stale_cycles.max(b.stale_cycles),
-            lost_frames: a.lost_frames + b.lost_frames,
-            repeated_frames: a.repeated_frames + b.repeated_frames,
-            crc_errors: a.crc_errors + b.crc_errors,
-            length_errors: a.length_errors + b.length_errors,
-        }
-    }
-    fn encode_commands(&mut self, _commands: &[f64], _out: &mut Outbox) {}
-    fn safe_commands(&self, _commands: &mut [f64]) {}
+    fn safe(_commands: &mut [f64]) {}
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::devices::slot_index;
-    use crate::frame::{CanFrame, TimestampSource};
+    use crate::devices::{slot_index, DeviceDriver, RxOutcome};
+    use crate::frame::{RxFrame, TimestampSource};
+    use crate::node::Outbox;
 
     fn rx(frame: CanFrame) -> RxFrame {
         RxFrame {
