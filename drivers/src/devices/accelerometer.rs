@@ -33,7 +33,6 @@ impl Default for AccelerometerDriver {
 
 impl E2eProfile for AccelerometerProfile {
     const STATE: &'static [&'static str] = STATE;
-    const COMMANDS: &'static [&'static str] = &[];
     const RX: &'static [u32] = RX;
     type Feedback = Accel;
     fn decode(_index: usize, frame: &CanFrame) -> Result<(Accel, u8), ProtocolError> {
@@ -45,8 +44,4 @@ impl E2eProfile for AccelerometerProfile {
         put(state, 2, a.accel_z_mps2);
         put(state, 3, flag(a.accel_saturated));
     }
-    fn encode(_commands: &[f64], _counter: u8) -> Option<CanFrame> {
-        None
-    }
-    fn safe(_commands: &mut [f64]) {}
 }

@@ -17,8 +17,8 @@ pub const MAX_FEEDBACK: usize = 2;
 pub trait E2eProfile: Send + 'static {
     /// State slots the driver fills (names and units as the DBC signals').
     const STATE: &'static [&'static str];
-    /// Command slots the driver reads.
-    const COMMANDS: &'static [&'static str];
+    /// Command slots the driver reads (default: none, a sensor).
+    const COMMANDS: &'static [&'static str] = &[];
     /// Feedback frame IDs, each tracked on its own (counter, freshness); the
     /// cycle is complete when every one has arrived. At most [`MAX_FEEDBACK`].
     const RX: &'static [u32];
@@ -31,10 +31,15 @@ pub trait E2eProfile: Send + 'static {
     fn put(fb: &Self::Feedback, state: &mut [f64]);
     /// This cycle's command frame from the command slots, carrying `counter`;
     /// a non-finite or missing command gives the safe command. `None`: the
-    /// device takes no commands.
-    fn encode(commands: &[f64], counter: u8) -> Option<CanFrame>;
-    /// The command slots that put the device in its safe state.
-    fn safe(commands: &mut [f64]);
+    /// device takes no commands (the default).
+    fn encode(commands: &[f64], counter: u8) -> Option<CanFrame> {
+        let _ = (commands, counter);
+        None
+    }
+    /// The command slots that put the device in its safe state (default: none).
+    fn safe(commands: &mut [f64]) {
+        let _ = commands;
+    }
 }
 
 /// Drives one device through its [`E2eProfile`]: decodes the feedback frames

@@ -26,7 +26,6 @@ pub type MissileImuDriver = E2eDriver<MissileImuProfile>;
 
 impl E2eProfile for MissileImuProfile {
     const STATE: &'static [&'static str] = IMU_STATE;
-    const COMMANDS: &'static [&'static str] = &[];
     const RX: &'static [u32] = IMU_RX;
     type Feedback = MissileImu;
     fn decode(_index: usize, frame: &CanFrame) -> Result<(MissileImu, u8), ProtocolError> {
@@ -37,10 +36,6 @@ impl E2eProfile for MissileImuProfile {
         put(state, 1, m.pitch_rate_radps);
         put(state, 2, flag(m.imu_saturated));
     }
-    fn encode(_commands: &[f64], _counter: u8) -> Option<CanFrame> {
-        None
-    }
-    fn safe(_commands: &mut [f64]) {}
 }
 
 /// The air-data computer's mapping: MISSILE_AIR_DATA into the state slots; no commands.
@@ -52,7 +47,6 @@ pub type MissileAirDataDriver = E2eDriver<MissileAirDataProfile>;
 
 impl E2eProfile for MissileAirDataProfile {
     const STATE: &'static [&'static str] = AIR_STATE;
-    const COMMANDS: &'static [&'static str] = &[];
     const RX: &'static [u32] = AIR_RX;
     type Feedback = MissileAirData;
     fn decode(_index: usize, frame: &CanFrame) -> Result<(MissileAirData, u8), ProtocolError> {
@@ -63,10 +57,6 @@ impl E2eProfile for MissileAirDataProfile {
         put(state, 1, m.dyn_pressure_pa);
         put(state, 2, flag(m.air_data_valid));
     }
-    fn encode(_commands: &[f64], _counter: u8) -> Option<CanFrame> {
-        None
-    }
-    fn safe(_commands: &mut [f64]) {}
 }
 
 #[cfg(test)]

@@ -131,7 +131,6 @@ pub type RobotPoseDriver = E2eDriver<RobotPoseProfile>;
 
 impl E2eProfile for RobotPoseProfile {
     const STATE: &'static [&'static str] = POSE_STATE;
-    const COMMANDS: &'static [&'static str] = &[];
     const RX: &'static [u32] = POSE_RX;
     type Feedback = RobotPoseMessage;
     fn decode(index: usize, frame: &CanFrame) -> Result<(RobotPoseMessage, u8), ProtocolError> {
@@ -154,10 +153,6 @@ impl E2eProfile for RobotPoseProfile {
             }
         }
     }
-    fn encode(_commands: &[f64], _counter: u8) -> Option<CanFrame> {
-        None
-    }
-    fn safe(_commands: &mut [f64]) {}
 }
 
 #[cfg(test)]
