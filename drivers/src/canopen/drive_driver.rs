@@ -269,27 +269,54 @@ fn saturate_i32(x: f64) -> i32 {
     x.round().clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
 }
 
-/// A CiA 402 drive in CSV mode, as a [`DeviceDriver`].
-#[derive(Debug)]
-pub struct Cia402VelocityDriver {
-    name: String,
-    role: MotorRole,
-    link: Link,
+/// What one cycle's commands ask of a drive, in PDO units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cia402Targets {
+    /// Follow the targets (power up one step per SYNC); false: quick stop.
+    pub enable: bool,
+    /// RPDO1's target velocity, mrad/s.
+    pub velocity_mradps: i32,
+    /// RPDO2's target position, counts (with mode 8); `None`: no RPDO2 this cycle.
+    pub position_counts: Option<i32>,
 }
 
-impl Cia402VelocityDriver {
-    /// The drive `node_id` (1..=127) in `role`; `heartbeat_timeout_ms` is the
-    /// consumer heartbeat time (CiA 301 0x1016), 0 to not watch.
-    pub fn new(
+/// A drive's mode of operation as the controller sees it: which slots, what
+/// TPDO1's position means in them, and the targets from the command slots.
+/// The CiA 402 link itself (statusword, heartbeat, power-up, start-up and
+/// quick stop) is [`Cia402Driver`]'s, the same for every mode.
+pub trait Cia402Mode: Send + std::fmt::Debug {
+    /// State slots (those of the private-DBC driver the mode stands in for).
+    fn state_names(&self) -> &'static [&'static str];
+    /// Command slots (idem).
+    fn command_names(&self) -> &'static [&'static str];
+    /// TPDO1 arrived: position actual `counts`, the drive `safe` (not in
+    /// operation enabled) and `at_limit` (internal limit active). Velocity
+    /// actual (TPDO2) always goes to slot 1 in rad/s.
+    fn put_position(&self, counts: i32, safe: bool, at_limit: bool, state: &mut [f64]);
+    /// This cycle's targets from the command slots; a missing or non-finite
+    /// command, or enable off, gives `enable: false`.
+    fn targets(&mut self, commands: &[f64]) -> Cia402Targets;
+}
+
+/// A CiA 402 drive as a [`DeviceDriver`], in the mode `M`.
+#[derive(Debug)]
+pub struct Cia402Driver<M: Cia402Mode> {
+    name: String,
+    link: Link,
+    mode: M,
+}
+
+impl<M: Cia402Mode> Cia402Driver<M> {
+    fn with_mode(
         name: impl Into<String>,
-        role: MotorRole,
         node_id: u32,
         heartbeat_timeout_ms: u64,
+        mode: M,
     ) -> Result<Self, String> {
-        Ok(Cia402VelocityDriver {
+        Ok(Cia402Driver {
             name: name.into(),
-            role,
             link: Link::new(node_id, heartbeat_timeout_ms)?,
+            mode,
         })
     }
 
@@ -323,21 +350,15 @@ impl Cia402VelocityDriver {
     }
 }
 
-impl DeviceDriver for Cia402VelocityDriver {
+impl<M: Cia402Mode> DeviceDriver for Cia402Driver<M> {
     fn name(&self) -> &str {
         &self.name
     }
     fn state_names(&self) -> &'static [&'static str] {
-        match self.role {
-            MotorRole::DriveWheel => DRIVE_STATE,
-            MotorRole::Steering => STEER_STATE,
-        }
+        self.mode.state_names()
     }
     fn command_names(&self) -> &'static [&'static str] {
-        match self.role {
-            MotorRole::DriveWheel => DRIVE_CMD,
-            MotorRole::Steering => STEER_CMD,
-        }
+        self.mode.command_names()
     }
     fn rx_ids(&self) -> &'static [u32] {
         self.link.rx_ids
@@ -348,9 +369,8 @@ impl DeviceDriver for Cia402VelocityDriver {
     fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
         match self.link.on_frame(rx)? {
             Tpdo::Position(pos) => {
-                put(state, 0, f64::from(pos));
-                put(state, 2, flag(self.link.safe()));
-                put(state, 3, flag(self.link.at_limit()));
+                self.mode
+                    .put_position(pos, self.link.safe(), self.link.at_limit(), state)
             }
             Tpdo::Velocity(v) => put(state, 1, f64::from(v) * 1e-3),
             Tpdo::Other => {}
@@ -364,14 +384,18 @@ impl DeviceDriver for Cia402VelocityDriver {
         self.link.end_rx()
     }
     fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
-        let rate = commands.first().copied().unwrap_or(f64::NAN);
-        let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && rate.is_finite();
-        let cw = self.link.controlword(enable);
-        let target = if enable { saturate_i32(rate * 1e3) } else { 0 };
+        let t = self.mode.targets(commands);
+        let cw = self.link.controlword(t.enable);
         let mut d = [0u8; 6];
         d[..2].copy_from_slice(&cw.to_le_bytes());
-        d[2..].copy_from_slice(&target.to_le_bytes());
+        d[2..].copy_from_slice(&t.velocity_mradps.to_le_bytes());
         self.link.push(out, 0x200, &d);
+        if let Some(p) = t.position_counts {
+            let mut r = [0u8; 5];
+            r[..4].copy_from_slice(&p.to_le_bytes());
+            r[4] = 8; // cyclic synchronous position
+            self.link.push(out, 0x300, &r);
+        }
     }
     fn safe_commands(&self, commands: &mut [f64]) {
         put(commands, 0, 0.0);
@@ -385,6 +409,66 @@ impl DeviceDriver for Cia402VelocityDriver {
     }
 }
 
+/// The `[set_point, enable]` pair of the command slots: enabled only with a
+/// finite set-point.
+fn enabled_set_point(commands: &[f64]) -> Option<f64> {
+    let v = commands.first().copied().unwrap_or(f64::NAN);
+    let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5;
+    (enable && v.is_finite()).then_some(v)
+}
+
+/// Cyclic synchronous velocity (mode 9) for one of the robot's motors, on the
+/// slots of [`crate::devices::RobotDriveDriver`] or
+/// [`crate::devices::RobotSteerDriver`].
+#[derive(Debug, Clone, Copy)]
+pub struct VelocityMode {
+    role: MotorRole,
+}
+
+impl Cia402Mode for VelocityMode {
+    fn state_names(&self) -> &'static [&'static str] {
+        match self.role {
+            MotorRole::DriveWheel => DRIVE_STATE,
+            MotorRole::Steering => STEER_STATE,
+        }
+    }
+    fn command_names(&self) -> &'static [&'static str] {
+        match self.role {
+            MotorRole::DriveWheel => DRIVE_CMD,
+            MotorRole::Steering => STEER_CMD,
+        }
+    }
+    fn put_position(&self, counts: i32, safe: bool, at_limit: bool, state: &mut [f64]) {
+        put(state, 0, f64::from(counts));
+        put(state, 2, flag(safe));
+        put(state, 3, flag(at_limit));
+    }
+    fn targets(&mut self, commands: &[f64]) -> Cia402Targets {
+        let rate = enabled_set_point(commands);
+        Cia402Targets {
+            enable: rate.is_some(),
+            velocity_mradps: rate.map_or(0, |r| saturate_i32(r * 1e3)),
+            position_counts: None,
+        }
+    }
+}
+
+/// A CiA 402 drive in CSV mode, as a [`DeviceDriver`].
+pub type Cia402VelocityDriver = Cia402Driver<VelocityMode>;
+
+impl Cia402VelocityDriver {
+    /// The drive `node_id` (1..=127) in `role`; `heartbeat_timeout_ms` is the
+    /// consumer heartbeat time (CiA 301 0x1016), 0 to not watch.
+    pub fn new(
+        name: impl Into<String>,
+        role: MotorRole,
+        node_id: u32,
+        heartbeat_timeout_ms: u64,
+    ) -> Result<Self, String> {
+        Self::with_mode(name, node_id, heartbeat_timeout_ms, VelocityMode { role })
+    }
+}
+
 const FIN_STATE: &[&str] = &[
     "fin_angle_rad",
     "fin_rate_radps",
@@ -395,18 +479,47 @@ const FIN_STATE: &[&str] = &[
 ];
 const FIN_CMD: &[&str] = &["fin_angle_cmd_rad", "fin_enable"];
 
-/// The fin servo as a CiA 402 drive in cyclic synchronous position (mode 8),
-/// on the SAME slots as [`crate::devices::FinServoDriver`]. RPDO1 carries the
-/// controlword (target velocity 0), RPDO2 the target position and mode 8.
-/// `fin_cmd_echo_rad` is the target sent last cycle (a CiA 402 drive does
-/// not echo it); `fin_rate_limited` is 0 (no such statusword bit).
-#[derive(Debug)]
-pub struct Cia402FinDriver {
-    name: String,
-    link: Link,
+/// Cyclic synchronous position (mode 8) for the fin servo, on the slots of
+/// [`crate::devices::FinServoDriver`]: RPDO1 carries the controlword (target
+/// velocity 0), RPDO2 the target position and mode 8. `fin_cmd_echo_rad` is
+/// the target sent last (a CiA 402 drive does not echo it);
+/// `fin_rate_limited` is 0 (no such statusword bit).
+#[derive(Debug, Clone, Copy)]
+pub struct PositionMode {
     counts_per_rad: f64,
     last_target_rad: f64,
 }
+
+impl Cia402Mode for PositionMode {
+    fn state_names(&self) -> &'static [&'static str] {
+        FIN_STATE
+    }
+    fn command_names(&self) -> &'static [&'static str] {
+        FIN_CMD
+    }
+    fn put_position(&self, counts: i32, safe: bool, at_limit: bool, state: &mut [f64]) {
+        put(state, 0, f64::from(counts) / self.counts_per_rad);
+        put(state, 2, flag(safe));
+        put(state, 3, self.last_target_rad);
+        put(state, 4, flag(at_limit));
+        put(state, 5, 0.0);
+    }
+    fn targets(&mut self, commands: &[f64]) -> Cia402Targets {
+        let angle = enabled_set_point(commands);
+        if let Some(a) = angle {
+            self.last_target_rad = a;
+        }
+        Cia402Targets {
+            enable: angle.is_some(),
+            velocity_mradps: 0,
+            position_counts: angle.map(|a| saturate_i32(a * self.counts_per_rad)),
+        }
+    }
+}
+
+/// The fin servo as a CiA 402 drive in cyclic synchronous position
+/// ([`PositionMode`]), as a [`DeviceDriver`].
+pub type Cia402FinDriver = Cia402Driver<PositionMode>;
 
 impl Cia402FinDriver {
     /// The fin drive `node_id`, its encoder `counts_per_rev` (EDS 0x2000).
@@ -421,100 +534,10 @@ impl Cia402FinDriver {
                 "counts_per_rev = {counts_per_rev}: must be positive"
             ));
         }
-        Ok(Cia402FinDriver {
-            name: name.into(),
-            link: Link::new(node_id, heartbeat_timeout_ms)?,
+        let mode = PositionMode {
             counts_per_rad: counts_per_rev / std::f64::consts::TAU,
             last_target_rad: 0.0,
-        })
-    }
-
-    /// The drive's state as its last statusword said.
-    pub fn drive_state(&self) -> Option<State> {
-        self.link.state
-    }
-}
-
-impl Cia402FinDriver {
-    /// Start up over the bus in the lifecycle `start` (NMT reset
-    /// communication, boot-up, PDOs from `eds` over SDO, mode, NMT start,
-    /// power-up) and quick stop in `stop`; without it the driver expects a
-    /// drive already started and configured as the EDS defaults say.
-    pub fn with_startup(mut self, eds: Eds, cfg: StartupConfig) -> Self {
-        self.link.startup = Some((eds, cfg));
-        self
-    }
-
-    /// What the drive reported at the end of the lifecycle start (operation enabled).
-    pub fn start_report(&self) -> Option<DriveReport> {
-        self.link.started
-    }
-
-    /// What the drive reported at the end of the lifecycle stop (at rest).
-    pub fn stop_report(&self) -> Option<DriveReport> {
-        self.link.stopped
-    }
-}
-
-impl DeviceDriver for Cia402FinDriver {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn state_names(&self) -> &'static [&'static str] {
-        FIN_STATE
-    }
-    fn command_names(&self) -> &'static [&'static str] {
-        FIN_CMD
-    }
-    fn rx_ids(&self) -> &'static [u32] {
-        self.link.rx_ids
-    }
-    fn begin_cycle(&mut self) {
-        self.link.begin_cycle();
-    }
-    fn on_frame(&mut self, rx: &RxFrame, state: &mut [f64]) -> Result<RxOutcome, ProtocolError> {
-        match self.link.on_frame(rx)? {
-            Tpdo::Position(pos) => {
-                put(state, 0, f64::from(pos) / self.counts_per_rad);
-                put(state, 2, flag(self.link.safe()));
-                put(state, 3, self.last_target_rad);
-                put(state, 4, flag(self.link.at_limit()));
-                put(state, 5, 0.0);
-            }
-            Tpdo::Velocity(v) => put(state, 1, f64::from(v) * 1e-3),
-            Tpdo::Other => {}
-        }
-        Ok(RxOutcome::Ok)
-    }
-    fn cycle_complete(&self) -> bool {
-        self.link.got_tpdo1 && self.link.got_tpdo2
-    }
-    fn end_rx(&mut self) -> DriverHealth {
-        self.link.end_rx()
-    }
-    fn encode_commands(&mut self, commands: &[f64], out: &mut Outbox) {
-        let angle = commands.first().copied().unwrap_or(f64::NAN);
-        let enable = commands.get(1).copied().unwrap_or(0.0) >= 0.5 && angle.is_finite();
-        let cw = self.link.controlword(enable);
-        let mut d = [0u8; 6];
-        d[..2].copy_from_slice(&cw.to_le_bytes());
-        self.link.push(out, 0x200, &d);
-        if enable {
-            self.last_target_rad = angle;
-            let mut p = [0u8; 5];
-            p[..4].copy_from_slice(&saturate_i32(angle * self.counts_per_rad).to_le_bytes());
-            p[4] = 8; // cyclic synchronous position
-            self.link.push(out, 0x300, &p);
-        }
-    }
-    fn safe_commands(&self, commands: &mut [f64]) {
-        put(commands, 0, 0.0);
-        put(commands, 1, 0.0);
-    }
-    fn start(&mut self, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
-        self.link.start(&self.name, bus)
-    }
-    fn stop(&mut self, bus: &mut dyn CanBus) -> Result<(), LifecycleError> {
-        self.link.stop(&self.name, bus)
+        };
+        Self::with_mode(name, node_id, heartbeat_timeout_ms, mode)
     }
 }
