@@ -269,7 +269,7 @@ pub struct ControllerReport {
     /// Frames dropped by the recorder ring on this side.
     pub record_dropped: u64,
     /// Cumulative driver health at the end, with the IDs each driver reads.
-    pub health: Vec<(String, &'static [u32], drivers::devices::DriverHealth)>,
+    pub health: Vec<(String, Vec<u32>, drivers::devices::DriverHealth)>,
     /// Bus time at the first cycle's deadline, ns (the run's t = 0).
     pub t0_ns: u64,
     /// What the controller accumulated on line ([`Controller::metrics`]).
@@ -662,7 +662,10 @@ impl ControllerSide {
         let health = self
             .drivers
             .iter_mut()
-            .map(|d| (d.name().to_string(), d.rx_ids(), d.end_rx()))
+            .map(|d| {
+                let h = d.end_rx();
+                (d.name().to_string(), d.rx_ids().to_vec(), h)
+            })
             .collect();
         Ok(ControllerReport {
             samples,

@@ -333,8 +333,12 @@ pub struct MividaLpvController {
     trace: Option<Arc<LpvTrace>>,
 }
 
-fn leak(s: &str) -> &'static str {
-    Box::leak(s.to_string().into_boxed_str())
+/// A slot name from the controller file or the scenario, for as long as the
+/// program runs (the [`Controller`] trait hands out `&'static str` names):
+/// interned, so each distinct name is stored once however many controllers
+/// a sweep or a test builds.
+fn intern(s: &str) -> &'static str {
+    ustr::ustr(s).as_str()
 }
 
 impl MividaLpvController {
@@ -397,12 +401,12 @@ impl MividaLpvController {
             }
             law.set_limit(l);
         }
-        let mut state_names: Vec<&'static str> = f.inputs.iter().map(|s| leak(s)).collect();
+        let mut state_names: Vec<&'static str> = f.inputs.iter().map(|s| intern(s)).collect();
         let slot = |name: &str, names: &mut Vec<&'static str>| -> usize {
             if let Some(i) = names.iter().position(|n| *n == name) {
                 return i;
             }
-            names.push(leak(name));
+            names.push(intern(name));
             names.len() - 1
         };
         let idx_seq = slot(&p.safety.sample_seq_state, &mut state_names);
@@ -422,7 +426,7 @@ impl MividaLpvController {
             0
         };
         Ok(MividaLpvController {
-            command_names: f.outputs.iter().map(|s| leak(s)).collect(),
+            command_names: f.outputs.iter().map(|s| intern(s)).collect(),
             state_names,
             n_in: f.inputs.len(),
             idx_seq,

@@ -71,7 +71,8 @@ enum Tpdo {
 #[derive(Debug)]
 struct Link {
     node_id: u8,
-    rx_ids: &'static [u32],
+    /// TPDO1, TPDO2, heartbeat and EMCY of the node.
+    rx_ids: [u32; 4],
     state: Option<State>,
     statusword: u16,
     last_cw: u16,
@@ -90,9 +91,7 @@ impl Link {
     fn new(node_id: u32, heartbeat_timeout_ms: u64) -> Result<Self, String> {
         let id = super::check_node_id(node_id)?;
         let n = u32::from(id);
-        // Built once at start-up; the slice lives as long as the program.
-        let rx_ids: &'static [u32] =
-            Box::leak(vec![0x180 + n, 0x280 + n, HEARTBEAT_BASE + n, 0x80 + n].into_boxed_slice());
+        let rx_ids = [0x180 + n, 0x280 + n, HEARTBEAT_BASE + n, 0x80 + n];
         Ok(Link {
             node_id: id,
             rx_ids,
@@ -360,8 +359,8 @@ impl<M: Cia402Mode> DeviceDriver for Cia402Driver<M> {
     fn command_names(&self) -> &'static [&'static str] {
         self.mode.command_names()
     }
-    fn rx_ids(&self) -> &'static [u32] {
-        self.link.rx_ids
+    fn rx_ids(&self) -> &[u32] {
+        &self.link.rx_ids
     }
     fn begin_cycle(&mut self) {
         self.link.begin_cycle();

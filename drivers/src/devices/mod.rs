@@ -96,7 +96,7 @@ pub trait DeviceDriver: Send {
     /// Names of the command slots this driver reads, e.g. `["fin_angle_cmd_rad"]`.
     fn command_names(&self) -> &'static [&'static str];
     /// Frame IDs this driver consumes.
-    fn rx_ids(&self) -> &'static [u32];
+    fn rx_ids(&self) -> &[u32];
     /// Start of a cycle (after SYNC went out).
     fn begin_cycle(&mut self);
     /// Decode a frame addressed to this driver into its state slots (indices as in state_names).
