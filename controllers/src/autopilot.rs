@@ -11,7 +11,7 @@
 //! ```text
 //! y_s = [η − η₀, w_q (q − x_w)]                        W2 (x_w: the washout's state)
 //! u_s = K(ρ) (x̂ − N_x(ρ) (r − η₀))                   state command (2-DOF)
-//! δ_c = δ₀ + k z ξ + k u_s,  clamped to ±max_fin_rad   W1
+//! δ_c = δ₀ + δ_ff(r, ρ) + k z ξ + k u_s,  clamped to ±max_fin_rad   W1
 //! x̂̇ = A_s x̂ + B_s u_s + L(ρ) (C_s x̂ − y_s)            eq. (5), RK4 over T
 //! ξ̇ = u_s                                               (frozen while δ_c is clamped and u_s pushes outward)
 //! ẋ_w = ω_w (q − x_w)
@@ -31,6 +31,29 @@
 //! state N_x(ρ) (r − η₀(ρ)) (a feedforward of r and ρ only: without it W1's
 //! integrator has to chase the fin trim that a falling Mach keeps moving,
 //! a ramp a type-1 loop follows with a constant error).
+//!
+//! Nonlinear trim feedforward δ_ff (optional: an empty trim table turns it
+//! off): the linear model predicts the fin trim δ₀ + k z N_x,ξ (r − η₀) for a
+//! held command, the α = 5° tangent of the airframe's trim curve; at the
+//! flight's α ≈ 15–20° the nonlinear trim δ*(r, ρ) (C_M = 0 with η = r, from
+//! the design's nominal aerodynamic model, tabulated over η and Mach) is up
+//! to 0.1–0.2 rad away, and W1's integrator had to travel that gap, which
+//! left a slow tail of 2–4 % of the step after 1.5 s. With
+//! δ_ff = δ*(r, ρ) − δ₀(ρ) − k z N_x,ξ(ρ) (r − η₀(ρ)), the controller's own
+//! steady state for a held r (x̂ = N_x (r − η₀), u_s = 0) is exactly the
+//! airframe's nonlinear trim, so the integrator only has to cover the model
+//! error (the coefficient uncertainty). A feedforward of (r, ρ) only: the
+//! feedback loop of the certificate is unchanged, and the steady state is
+//! still η = r by the argument above whatever δ_ff is.
+//!
+//! Reference feedforward of W1's integrator: when r changes between cycles
+//! by Δr, ξ and its estimate x̂_ξ jump by N_x,ξ(ρ) Δr, so that the fin
+//! gets the new command's (linear) trim k z N_x,ξ Δr at once instead of
+//! through the integrator (plus δ_ff's nonlinear part). Without it the
+//! integrator's closed-loop mode (near W1's zero −z) left a slow tail of
+//! 1–2.5 % of the step 1 s after it, on the linear loop already. A
+//! feedforward of r (the controller's own states are reset, the plant's are
+//! not touched): the feedback loop is unchanged.
 //!
 //! Gains by [`Schedule`]:
 //! - `interpolate`: law (26). Outside the overlaps [b_i, c_i] the local
@@ -120,6 +143,10 @@ pub struct PlantNode {
     pub w_q: f64,
     /// W2's q washout corner ω_w, rad/s.
     pub q_washout_radps: f64,
+    /// Nonlinear fin trim δ*(η, M) at this node's Mach, rad, on the η grid of
+    /// [`AutopilotTables::trim_eta_min_g`] / [`AutopilotTables::trim_eta_step_g`]
+    /// (empty: no trim feedforward).
+    pub trim_delta_rad: Vec<f64>,
 }
 
 /// One design point's local controller.
@@ -157,6 +184,10 @@ pub struct AutopilotTables {
     pub disturbance_t_s: Option<f64>,
     /// Recovery band, g.
     pub disturbance_band_g: f64,
+    /// First η of the trim tables' uniform grid, g.
+    pub trim_eta_min_g: f64,
+    /// Step of the trim tables' η grid, g.
+    pub trim_eta_step_g: f64,
 }
 
 impl AutopilotTables {
@@ -191,6 +222,26 @@ impl AutopilotTables {
                 "controller.plant.q_washout_radps",
                 n.q_washout_radps,
                 "must be finite and >= 0",
+            )?;
+        }
+        let nt = self.plant[0].trim_delta_rad.len();
+        for n in &self.plant {
+            ParamError::check(
+                n.trim_delta_rad.len() == nt && n.trim_delta_rad.iter().all(|d| d.is_finite()),
+                "controller.plant.trim_delta_rad",
+                n.trim_delta_rad.len() as f64,
+                "every node needs the same number of finite trim values",
+            )?;
+        }
+        if nt > 0 {
+            ParamError::check(
+                nt >= 2
+                    && self.trim_eta_min_g.is_finite()
+                    && self.trim_eta_step_g.is_finite()
+                    && self.trim_eta_step_g > 0.0,
+                "controller.trim_eta_step_g",
+                self.trim_eta_step_g,
+                "a trim table needs >= 2 values and a finite grid with step > 0",
             )?;
         }
         ParamError::check(
@@ -233,6 +284,7 @@ pub struct AutopilotController {
     xi: f64,
     x_w: f64,
     mach_prev: f64,
+    r_prev: f64,
     started: bool,
     mach_min: f64,
     mach_max: f64,
@@ -265,6 +317,7 @@ impl AutopilotController {
             xi: 0.0,
             x_w: 0.0,
             mach_prev: f64::NAN,
+            r_prev: f64::NAN,
             started: false,
             mach_min: f64::INFINITY,
             mach_max: f64::NEG_INFINITY,
@@ -301,6 +354,32 @@ impl AutopilotController {
             w_q: lerp(n0.w_q, n1.w_q),
             w_w: lerp(n0.q_washout_radps, n1.q_washout_radps),
         }
+    }
+
+    /// The trim feedforward δ_ff(r, ρ) of the module doc, rad (0 without a
+    /// trim table): δ*(r, ρ) interpolated linearly in η and Mach (η clamped
+    /// to the table), minus the linear model's trim for r.
+    pub fn trim_feedforward_rad(&self, m: f64, r: f64) -> f64 {
+        let p = &self.t.plant;
+        let nt = p[0].trim_delta_rad.len();
+        if nt < 2 {
+            return 0.0;
+        }
+        let m = m.clamp(p[0].mach, p[p.len() - 1].mach);
+        let j = p
+            .windows(2)
+            .position(|w| m <= w[1].mach)
+            .unwrap_or(p.len() - 2);
+        let s = (m - p[j].mach) / (p[j + 1].mach - p[j].mach);
+        let u = ((r - self.t.trim_eta_min_g) / self.t.trim_eta_step_g).clamp(0.0, (nt - 1) as f64);
+        let i = (u.floor() as usize).min(nt - 2);
+        let f = u - i as f64;
+        let at = |n: &PlantNode| {
+            n.trim_delta_rad[i] + f * (n.trim_delta_rad[i + 1] - n.trim_delta_rad[i])
+        };
+        let d_star = at(&p[j]) + s * (at(&p[j + 1]) - at(&p[j]));
+        let l = self.plant_at(m);
+        d_star - l.delta0 - l.k * l.z * l.n_x[NS - 2] * (r - l.eta0)
     }
 
     /// K(ρ), L(ρ) by the schedule (see the module doc).
@@ -356,6 +435,7 @@ impl Controller for AutopilotController {
         self.x_hat = VecS::zeros();
         self.xi = 0.0;
         self.x_w = 0.0;
+        self.r_prev = f64::NAN;
         self.started = false;
     }
     fn process(&mut self, t_s: f64, reference: &[f64], state: &[f64], commands: &mut [f64]) {
@@ -406,10 +486,18 @@ impl Controller for AutopilotController {
             self.x_hat += shift;
             self.xi += shift[NS - 2];
         }
+        if self.started && r != self.r_prev && self.r_prev.is_finite() {
+            // Reference feedforward of W1's integrator (module doc).
+            let jump = p.n_x[NS - 2] * (r - self.r_prev);
+            self.xi += jump;
+            self.x_hat[NS - 2] += jump;
+        }
+        self.r_prev = r;
         self.mach_prev = mach;
         let y_s = SVector::<f64, NY>::new(eta - p.eta0, p.w_q * (q - self.x_w));
         let u_s = (k * (self.x_hat - p.n_x * (r - p.eta0)))[(0, 0)];
-        let raw = p.delta0 + p.k * p.z * self.xi + p.k * u_s;
+        let ff = self.trim_feedforward_rad(mach, r);
+        let raw = p.delta0 + ff + p.k * p.z * self.xi + p.k * u_s;
         let lim = self.t.max_fin_rad;
         let delta_c = raw.clamp(-lim, lim);
         let saturated = raw != delta_c;

@@ -45,6 +45,7 @@ fn node(mach: f64) -> PlantNode {
         z_radps: 2.0,
         w_q: 5.0,
         q_washout_radps: 1.0,
+        trim_delta_rad: (0..81).map(|i| -0.01 * (i as f64 - 40.0)).collect(),
     }
 }
 
@@ -74,6 +75,8 @@ fn process_does_not_allocate_across_an_overlap() {
             cycle_s: 1e-3,
             disturbance_t_s: Some(1.0),
             disturbance_band_g: 0.5,
+            trim_eta_min_g: -40.0,
+            trim_eta_step_g: 1.0,
         };
         let mut c = AutopilotController::new(t).unwrap();
         c.start();

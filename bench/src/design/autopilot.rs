@@ -50,6 +50,10 @@ pub struct AutopilotDesignConfig {
     pub max_steady_state_err_pct: f64,
     /// Step-response window, s.
     pub step_window_s: f64,
+    /// Tail requirement: |1 − η(t)| for t ≥ tail_from_s, s …
+    pub tail_from_s: f64,
+    /// … stays under max_tail_err_pct, %.
+    pub max_tail_err_pct: f64,
     /// Level of the covering's neighbourhoods U_i (margin b).
     pub covering_min_margin: f64,
     /// Mach step of the covering sweep.
@@ -72,8 +76,77 @@ pub struct AutopilotDesignConfig {
     pub margin_w_max: f64,
     /// Margin grid points.
     pub margin_points: usize,
+    /// Nonlinear trim feedforward at run time (controllers::autopilot module
+    /// doc): tabulate the airframe's fin trim δ*(η, M) from the nominal model.
+    #[serde(default)]
+    pub trim_feedforward: bool,
+    /// Trim table: η from −trim_eta_max_g to +trim_eta_max_g, g.
+    #[serde(default = "default_trim_eta_max")]
+    pub trim_eta_max_g: f64,
+    /// Trim table: η step, g.
+    #[serde(default = "default_trim_eta_step")]
+    pub trim_eta_step_g: f64,
+    /// Trim table: |α| searched up to this, rad (commands beyond it are
+    /// clamped to the trim at ±trim_alpha_max_rad).
+    #[serde(default = "default_trim_alpha_max")]
+    pub trim_alpha_max_rad: f64,
     /// The operating points and their weights.
     pub points: Vec<PointWeights>,
+}
+
+fn default_trim_eta_max() -> f64 {
+    40.0
+}
+fn default_trim_eta_step() -> f64 {
+    0.5
+}
+fn default_trim_alpha_max() -> f64 {
+    25f64.to_radians()
+}
+
+/// The nonlinear fin trim δ*(η, M), rad, on the η grid −η_max..η_max (step
+/// η_step): at frozen Mach, α by bisection on the trimmed η(α) (eq. (2):
+/// C_M = 0, α̇ = 0, so q̇ = 0 and the accelerometer position drops out),
+/// clamped to |α| ≤ α_max.
+pub fn trim_table(
+    model: &AirframeModel,
+    mach: f64,
+    eta_max_g: f64,
+    eta_step_g: f64,
+    alpha_max_rad: f64,
+) -> Vec<f64> {
+    let eta_at = |a: f64| {
+        let (d, q) = model.trim(a, mach);
+        let x = plant_emulators::missile::AirframeState {
+            alpha_rad: a,
+            q_radps: q,
+            mach,
+        };
+        (model.normal_accel_g(&x, d, 0.0), d)
+    };
+    let n = (2.0 * eta_max_g / eta_step_g).round() as usize;
+    (0..=n)
+        .map(|i| {
+            let r = -eta_max_g + i as f64 * eta_step_g;
+            // η(α) decreases with α (body z down): bracket [lo, hi] in α.
+            let (mut lo, mut hi) = (-alpha_max_rad, alpha_max_rad);
+            if r >= eta_at(lo).0 {
+                return eta_at(lo).1;
+            }
+            if r <= eta_at(hi).0 {
+                return eta_at(hi).1;
+            }
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if eta_at(mid).0 > r {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            eta_at(0.5 * (lo + hi)).1
+        })
+        .collect()
 }
 
 /// One operating point's weights.
@@ -132,6 +205,11 @@ impl AutopilotDesignConfig {
         pos("max_overshoot_pct", c.max_overshoot_pct)?;
         pos("max_steady_state_err_pct", c.max_steady_state_err_pct)?;
         pos("step_window_s", c.step_window_s)?;
+        pos("tail_from_s", c.tail_from_s)?;
+        pos("max_tail_err_pct", c.max_tail_err_pct)?;
+        if c.tail_from_s >= c.step_window_s {
+            return Err(cfg_err("tail_from_s", "must be < step_window_s"));
+        }
         pos("margin_w_min", c.margin_w_min)?;
         pos("covering_min_margin", c.covering_min_margin)?;
         pos("covering_step", c.covering_step)?;
@@ -140,6 +218,20 @@ impl AutopilotDesignConfig {
         pos("lmi_bound", c.lmi_bound)?;
         pos("lmi_level_slack", c.lmi_level_slack)?;
         pos("lmi_g_max", c.lmi_g_max)?;
+        pos("trim_eta_max_g", c.trim_eta_max_g)?;
+        pos("trim_eta_step_g", c.trim_eta_step_g)?;
+        if c.trim_eta_max_g / c.trim_eta_step_g > 1.0e4 {
+            return Err(cfg_err(
+                "trim_eta_step_g",
+                "at most 20,000 table entries per Mach",
+            ));
+        }
+        if !(c.trim_alpha_max_rad.is_finite()
+            && c.trim_alpha_max_rad > 0.0
+            && c.trim_alpha_max_rad < 0.6)
+        {
+            return Err(cfg_err("trim_alpha_max_rad", "must be within (0, 0.6) rad"));
+        }
         if !(c.margin_w_max > c.margin_w_min && c.margin_w_max.is_finite()) {
             return Err(cfg_err("margin_w_max", "must be finite and > margin_w_min"));
         }
@@ -196,6 +288,10 @@ pub struct StepFigures {
     /// gain −C A_cl⁻¹ B_cl (exactly 0 with W1's integrator and W2's washout,
     /// up to rounding).
     pub steady_state_err_pct: f64,
+    /// Largest |1 − η(t)| from `tail_from_s` to the end of the window, %
+    /// (what the flights' steady-state error, measured 1.2–1.5 s after a
+    /// step, sees of the linear loop's slow modes).
+    pub tail_err_pct: f64,
 }
 
 /// Shape the plant: states [x (4), ξ, x_w], input u_s, outputs
@@ -247,7 +343,7 @@ fn step_closed_loop(pd: &PointDesign) -> (DMatrix<f64>, DMatrix<f64>) {
     (a, b)
 }
 
-fn step_figures(pd: &PointDesign, window_s: f64, band: f64) -> StepFigures {
+fn step_figures(pd: &PointDesign, window_s: f64, band: f64, tail_from_s: f64) -> StepFigures {
     let (a, b) = step_closed_loop(pd);
     let nn = a.nrows();
     let dt = 1e-3;
@@ -258,7 +354,12 @@ fn step_figures(pd: &PointDesign, window_s: f64, band: f64) -> StepFigures {
     let ad = e.view((0, 0), (nn, nn)).clone_owned();
     let bd = e.view((0, nn), (nn, 1)).clone_owned();
     let c = &pd.shaped.c;
+    // The run time's reference feedforward of W1's integrator: at the step,
+    // ξ and its estimate jump to N_x,ξ (controllers::autopilot module doc).
+    let ns = pd.shaped.n();
     let mut x = DMatrix::zeros(nn, 1);
+    x[(ns - 2, 0)] = pd.n_x[(ns - 2, 0)];
+    x[(2 * ns - 2, 0)] = pd.n_x[(ns - 2, 0)];
     let steps = (window_s / dt).round() as usize;
     let mut y = Vec::with_capacity(steps);
     for _ in 0..steps {
@@ -276,6 +377,11 @@ fn step_figures(pd: &PointDesign, window_s: f64, band: f64) -> StepFigures {
         .solve(&b)
         .map(|x| -(c.row(0) * x.view((0, 0), (c.ncols(), 1)))[(0, 0)])
         .unwrap_or(f64::NAN);
+    let tail_i = ((tail_from_s / dt).round() as usize).min(y.len());
+    let tail = y[tail_i..]
+        .iter()
+        .map(|v| (v - 1.0).abs())
+        .fold(0.0, f64::max);
     let ymax = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let ymin = y.iter().copied().fold(f64::INFINITY, f64::min);
     StepFigures {
@@ -284,6 +390,7 @@ fn step_figures(pd: &PointDesign, window_s: f64, band: f64) -> StepFigures {
         undershoot_pct: (-ymin * 100.0).max(0.0),
         final_value: y.last().copied().unwrap_or(f64::NAN),
         steady_state_err_pct: 100.0 * (1.0 - dc).abs(),
+        tail_err_pct: 100.0 * tail,
     }
 }
 
@@ -339,9 +446,10 @@ pub fn design_point(
             undershoot_pct: f64::NAN,
             final_value: f64::NAN,
             steady_state_err_pct: f64::NAN,
+            tail_err_pct: f64::NAN,
         },
     };
-    pd.step = step_figures(&pd, cfg.step_window_s, cfg.settle_band);
+    pd.step = step_figures(&pd, cfg.step_window_s, cfg.settle_band, cfg.tail_from_s);
     Ok(pd)
 }
 
@@ -605,6 +713,17 @@ pub fn tables(
             z_radps: w.z_radps,
             w_q: w.w_q,
             q_washout_radps: w.q_washout_radps,
+            trim_delta_rad: if cfg.trim_feedforward {
+                trim_table(
+                    &model,
+                    m,
+                    cfg.trim_eta_max_g,
+                    cfg.trim_eta_step_g,
+                    cfg.trim_alpha_max_rad,
+                )
+            } else {
+                Vec::new()
+            },
         });
         if m >= m1 {
             break;
@@ -620,6 +739,8 @@ pub fn tables(
         cycle_s,
         disturbance_t_s: disturbance.0,
         disturbance_band_g: disturbance.1,
+        trim_eta_min_g: -cfg.trim_eta_max_g,
+        trim_eta_step_g: cfg.trim_eta_step_g,
     })
 }
 
@@ -687,6 +808,7 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
                     "undershoot_pct": d.step.undershoot_pct,
                     "final_value": d.step.final_value,
                     "steady_state_err_pct": d.step.steady_state_err_pct,
+                    "tail_err_pct": d.step.tail_err_pct,
                 },
             })
         })
@@ -704,6 +826,7 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
         d.step.settling_s < cfg.max_settling_s
             && d.step.overshoot_pct < cfg.max_overshoot_pct
             && d.step.steady_state_err_pct < cfg.max_steady_state_err_pct
+            && d.step.tail_err_pct < cfg.max_tail_err_pct
     });
     let col = |f: &dyn Fn(&PointDesign) -> f64| designs.iter().map(f).collect::<Vec<f64>>();
     let summary = json!({
@@ -717,6 +840,7 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
         "overshoot_pct": col(&|d| d.step.overshoot_pct),
         "undershoot_pct": col(&|d| d.step.undershoot_pct),
         "steady_state_err_pct": col(&|d| d.step.steady_state_err_pct),
+        "tail_err_pct": col(&|d| d.step.tail_err_pct),
         "requirements_met": met,
         "paper_table2": {
             "epsilon": PAPER_TABLE2.iter().map(|r| r.0).collect::<Vec<_>>(),
@@ -833,16 +957,17 @@ fn report(cfg: &AutopilotDesignConfig, designs: &[PointDesign]) -> String {
     s.push_str(
         "\nLinear step response of η (unit command, 2-DOF state command), Table 1's criteria:\n\n",
     );
-    s.push_str("| point | settling s (±5 %) | overshoot % | undershoot % | final | steady-state error % (DC) |\n|---|---|---|---|---|---|\n");
+    s.push_str(&format!("| point | settling s (±5 %) | overshoot % | undershoot % | final | steady-state error % (DC) | max error % after {} s |\n|---|---|---|---|---|---|---|\n", cfg.tail_from_s));
     for d in designs {
         s.push_str(&format!(
-            "| {} | {:.3} | {:.1} | {:.1} | {:.4} | {:.2e} |\n",
+            "| {} | {:.3} | {:.1} | {:.1} | {:.4} | {:.2e} | {:.2} |\n",
             d.weights.name,
             d.step.settling_s,
             d.step.overshoot_pct,
             d.step.undershoot_pct,
             d.step.final_value,
-            d.step.steady_state_err_pct
+            d.step.steady_state_err_pct,
+            d.step.tail_err_pct
         ));
     }
     s
