@@ -127,6 +127,19 @@ fn design_matches_scipy_and_python_control_and_meets_table1() {
     );
     let s = summary(d.path());
     assert_eq!(s["requirements_met"], true, "{s}");
+    // The paper's Figs. 2–3: one curve per local controller, one bar per U_i.
+    for (f, names) in [
+        ("covering_margin.svg", ["C1 (M 1.5)", "C4 (M 3)"]),
+        ("covering_neighbourhoods.svg", ["U1 (γ", "U4 (γ"]),
+    ] {
+        let svg = std::fs::read_to_string(d.path().join(f)).unwrap();
+        for n in names {
+            assert!(
+                svg.contains(n) || svg.contains("`plots` feature"),
+                "{f}: no {n}"
+            );
+        }
+    }
     // Defs. 1–2 on the frozen-Mach sweep: the neighbourhoods cover Mach
     // 1.5–3 and every pair of neighbours overlaps between their points.
     assert_eq!(s["covering"]["covers_envelope"], true, "{}", s["covering"]);
@@ -153,6 +166,10 @@ fn design_matches_scipy_and_python_control_and_meets_table1() {
         // the linear loop a DC gain of exactly 1 (rounding only).
         let sse = s["steady_state_err_pct"][i].as_f64().unwrap();
         assert!(sse < 1e-6, "P{} steady-state error {sse} %", i + 1);
+        // No slow tail left where the flights measure the steady-state
+        // error (from 1 s after the step on, designs/autopilot.toml).
+        let tail = s["tail_err_pct"][i].as_f64().unwrap();
+        assert!(tail < 0.5, "P{} error after 1 s {tail} %", i + 1);
         assert!((0.5..=0.6).contains(&eps), "P{} ε {eps}", i + 1);
         assert!(gm > 10.0 && pm > 45.0, "P{} GM {gm} PM {pm}", i + 1);
         assert!(

@@ -916,8 +916,77 @@ pub fn run(cfg: &AutopilotDesignConfig, out: &Path) -> Result<Vec<PointDesign>, 
         cert.worst_max_eig, -cert.worst_max_eig, cert.g, cert.g_first_stage, cert.ok,
         rate_bound, taus, rate_bound_literal, flown_rate
     ));
+    let (fig2, fig3) = covering_figures(&cov, &designs, cfg.covering_min_margin);
+    write("covering_margin.svg", fig2)?;
+    write("covering_neighbourhoods.svg", fig3)?;
+    rep.push_str(
+        "\nFigures (the paper's Figs. 2–3): `covering_margin.svg`, the margin b(G_s(ρ), C_i) = \
+         1/‖G_Ci(ρ)‖∞ of each local controller over frozen Mach with the level that defines U_i \
+         (the paper plots a ν-gap lower bound of it); `covering_neighbourhoods.svg`, each U_i as \
+         a bar at height i with its design point, and the overlaps [b_i, c_i] at height 0.\n",
+    );
     write("report.md", rep)?;
     Ok(designs)
+}
+
+/// The paper's Figs. 2–3 as SVG (bench/src/svg_plot.rs): (Fig. 2) the
+/// margin b(G_s(ρ), C_i) of every local controller over the frozen-Mach
+/// sweep with the covering level; (Fig. 3) the neighbourhoods U_i as bars at
+/// height i (a marker at the design point) and the overlaps [b_i, c_i] at 0.
+pub fn covering_figures(cov: &Covering, designs: &[PointDesign], level: f64) -> (String, String) {
+    use crate::svg_plot::{lines, Axes, Series};
+    let mut fig2: Vec<Series> = designs
+        .iter()
+        .zip(&cov.margin)
+        .map(|(d, row)| {
+            (
+                format!("C{} (M {})", &d.weights.name[1..], d.weights.mach),
+                cov.mach
+                    .iter()
+                    .zip(row)
+                    .map(|(&m, &b)| (m, if b > 0.0 { b } else { f64::NAN }))
+                    .collect(),
+            )
+        })
+        .collect();
+    if let (Some(&m0), Some(&m1)) = (cov.mach.first(), cov.mach.last()) {
+        fig2.push((format!("level {level}"), vec![(m0, level), (m1, level)]));
+    }
+    let f2 = lines(
+        "Stability-performance covering: margin of each local controller over frozen Mach (Fig. 2)",
+        "Mach",
+        "b(G_s(M), C_i) = 1/||G_Ci||∞",
+        Axes::default(),
+        &fig2,
+    );
+    let mut fig3: Vec<Series> = Vec::new();
+    for (i, (d, u)) in designs.iter().zip(&cov.u).enumerate() {
+        let h = (i + 1) as f64;
+        fig3.push((
+            format!("U{} (γ {:.2})", i + 1, cov.gamma[i]),
+            vec![(u[0], h), (u[1], h)],
+        ));
+        fig3.push((
+            format!("P{} (M {})", i + 1, d.weights.mach),
+            vec![(d.weights.mach, h - 0.15), (d.weights.mach, h + 0.15)],
+        ));
+    }
+    for (i, o) in cov.overlaps.iter().enumerate() {
+        if let Some([b, c]) = o {
+            fig3.push((
+                format!("[b{0}, c{0}] = [{b:.2}, {c:.2}]", i + 1),
+                vec![(*b, 0.0), (*c, 0.0)],
+            ));
+        }
+    }
+    let f3 = lines(
+        "Neighbourhoods U_i of the local controllers and their overlaps (Fig. 3)",
+        "Mach",
+        "controller i (0: overlaps)",
+        Axes::default(),
+        &fig3,
+    );
+    (f2, f3)
 }
 
 fn report(cfg: &AutopilotDesignConfig, designs: &[PointDesign]) -> String {
