@@ -109,6 +109,11 @@ pub struct CaseResult {
     /// ended): not this fault's doing — on the wall-clock buses a host stall;
     /// the fault-free baseline fails on any alarm, so they fail the campaign there.
     pub alarms_outside_fault: u64,
+    /// Alarms (of either kind above) raised while the emulators' own host held
+    /// them off the bus (their `info` event [`crate::runner::INFO_EMULATOR_STALLED`]
+    /// spans the alarm): the emulated devices fell silent although nothing
+    /// failed. Reported, and not held against the fault-free baseline.
+    pub alarms_in_emulator_stalls: u64,
     /// Cycles that overran their deadline.
     pub missed_cycles: u64,
     /// Frames the independent capture saw on the bus that are not in run.mcap
@@ -203,7 +208,7 @@ pub async fn campaign(opts: CampaignOptions) -> Result<CampaignReport, BenchErro
         .map_err(|e| BenchError::Io(format!("{}: {e}", p.display())))?;
     for r in &report.cases {
         println!(
-            "{:<7} {:<18} detected {:<5} after {:>4} cycles, safe {:<5} recovered {:<5} alarms {} (+{} outside the fault) missed {} missing {}",
+            "{:<7} {:<18} detected {:<5} after {:>4} cycles, safe {:<5} recovered {:<5} alarms {} (+{} outside the fault, {} in emulator stalls) missed {} missing {}",
             r.status,
             r.name,
             r.detected,
@@ -212,6 +217,7 @@ pub async fn campaign(opts: CampaignOptions) -> Result<CampaignReport, BenchErro
             r.recovered.map(|v| v.to_string()).unwrap_or("null".into()),
             r.alarm_events,
             r.alarms_outside_fault,
+            r.alarms_in_emulator_stalls,
             r.missed_cycles,
             r.frames_missing_from_record.map(|v| v.to_string()).unwrap_or("n/a".into()),
         );
@@ -277,6 +283,7 @@ async fn run_case(
         recovered: None,
         alarm_events: 0,
         alarms_outside_fault: 0,
+        alarms_in_emulator_stalls: 0,
         missed_cycles: 0,
         frames_missing_from_record: None,
         capture: String::new(),
@@ -352,6 +359,15 @@ async fn run_case(
             .partition(|&&t| t + period_ns >= a && t <= b + ALARM_SLACK_NS),
         _ => (rec.alarms.clone(), Vec::new()),
     };
+    // Alarms inside a stall of the emulators' host (span: the held frame's
+    // arrival to the emulators taking it, plus one period).
+    let in_stall = |a: u64| {
+        rec.emulator_stalls
+            .iter()
+            .any(|&(start, end)| start <= a && a <= end + period_ns)
+    };
+    res.alarms_in_emulator_stalls = rec.alarms.iter().filter(|&&a| in_stall(a)).count() as u64;
+    let own_not_stalled = own.iter().filter(|&&a| !in_stall(a)).count() as u64;
     res.alarm_events = own.len() as u64;
     res.alarms_outside_fault = outside.len() as u64;
     let detect_t = match t_first {
@@ -372,10 +388,10 @@ async fn run_case(
         // Fault-free: no alarm, no watchdog trip, no E2E error. A sensor frame
         // past its receive window is counted (detected = true) but is not a
         // false alarm: on the wall-clock buses the host's own latency.
-        if res.alarm_events > 0 || rec.watchdog_trips > 0 || rec.e2e_errors > 0 {
+        if own_not_stalled > 0 || rec.watchdog_trips > 0 || rec.e2e_errors > 0 {
             why.push(format!(
                 "false detection in the fault-free run ({} alarms, {} watchdog trips, {} E2E errors{})",
-                res.alarm_events,
+                own_not_stalled,
                 rec.watchdog_trips,
                 rec.e2e_errors,
                 if res.missed_cycles > 0 {
@@ -404,10 +420,9 @@ async fn run_case(
                     res.detected_after_cycles.unwrap_or(0)
                 ));
             }
-            if res.alarm_events > 1 {
+            if own_not_stalled > 1 {
                 why.push(format!(
-                    "{} alarm events for one fault (expected one)",
-                    res.alarm_events
+                    "{own_not_stalled} alarm events for one fault (expected one)"
                 ));
             }
         }
@@ -512,6 +527,8 @@ struct RecordFacts {
     watchdog_trips: u64,
     watchdog_cleared: bool,
     safe_cmd_after_alarm: bool,
+    /// Stalls of the emulators' host: (held frame's arrival, taken), ns.
+    emulator_stalls: Vec<(u64, u64)>,
 }
 
 fn read_record(path: &Path) -> RecordFacts {
@@ -574,6 +591,14 @@ fn read_record(path: &Path) -> RecordFacts {
                     f.detections.push(t);
                 }
                 "fault" | "deadline_miss" => f.detections.push(t),
+                "info"
+                    if v["source"] == "emulators"
+                        && v["code"].as_u64()
+                            == Some(u64::from(crate::runner::INFO_EMULATOR_STALLED)) =>
+                {
+                    let held_ns = (v["value"].as_f64().unwrap_or(0.0) * 1e9) as u64;
+                    f.emulator_stalls.push((t.saturating_sub(held_ns), t));
+                }
                 _ => {}
             }
         } else if topic == "/bench/cycle" {

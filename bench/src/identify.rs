@@ -776,6 +776,14 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
             crate::run::run_with_samples(run_opts, Some(Box::new(exc))).await?;
         let wall = t0.elapsed().as_secs_f64();
         wall_total += wall;
+        if let Some(d) = summary.series_decimated {
+            // The averaging needs every cycle (crate::cycle_log keeps 5 min of them).
+            return Err(BenchError::Config(format!(
+                "experiment {label}: {} s is longer than the {} s the runner keeps at full resolution: \
+                 use fewer periods",
+                summary.duration_s, d.full_resolution_until_s
+            )));
+        }
         bus_desc = summary.bus.clone();
         let out_idx: Vec<usize> = outputs
             .iter()

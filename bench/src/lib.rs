@@ -9,11 +9,12 @@
 //! - [`lpv_experiment`], [`lpv_report`]: the MIVIDA LPV experiments (`bench run mivida-fixed --controller …`) and their HTML report.
 //! - [`recorder`]: the MCAP recorder behind a lock-free ring; [`export`]: candump export.
 //! - [`slurm`]: Slurm job arrays for `bench sweep --executor slurm` (sbatch, squeue, scancel).
-//! - [`summary`], [`stats`], [`metrics`], [`busload`]: what a run measured.
+//! - [`summary`], [`stats`], [`metrics`], [`busload`]: what a run measured; [`cycle_log`]: the cycles kept in bounded memory.
 //! - [`sweep`]: sweeps and Monte Carlo campaigns over a scenario (`bench sweep`).
 pub mod busload;
 pub mod canopen_cli;
 pub mod cli;
+pub mod cycle_log;
 pub mod design;
 pub mod export;
 pub mod faults;

@@ -45,10 +45,10 @@ pub fn evaluate(
 fn compute(m: &MetricDecl, r: &ControllerReport, summary: &Summary) -> (Option<f64>, String) {
     match m.kind.as_str() {
         "missed_cycles_pct" => {
-            let n = r.samples.len().max(1) as f64;
+            let n = r.stats.cycles.max(1) as f64;
             (
                 Some(100.0 * summary.missed_cycles as f64 / n),
-                format!("{} of {} cycles", summary.missed_cycles, r.samples.len()),
+                format!("{} of {} cycles", summary.missed_cycles, r.stats.cycles),
             )
         }
         "jitter_p99_us" => (Some(summary.jitter_us.p99), "wake-up lateness p99".into()),
@@ -142,7 +142,17 @@ fn compute(m: &MetricDecl, r: &ControllerReport, summary: &Summary) -> (Option<f
             match value {
                 Ok(v) => (
                     Some(v),
-                    format!("{kind} of {sig} over [{from}, {to}) s, {} samples", w.len()),
+                    format!(
+                        "{kind} of {sig} over [{from}, {to}) s, {} samples{}",
+                        w.len(),
+                        match r.series_decimated {
+                            Some(d) if to > d.full_resolution_until_s => format!(
+                                " (one cycle in {} after {} s: the run's series is bounded)",
+                                d.every_nth_cycle, d.full_resolution_until_s
+                            ),
+                            _ => String::new(),
+                        }
+                    ),
                 ),
                 Err(e) => (None, format!("{kind} of {sig} over [{from}, {to}) s: {e}")),
             }

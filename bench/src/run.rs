@@ -10,7 +10,6 @@ use crate::recorder::{Attachment, RecorderBuilder, RecorderConfig};
 use crate::runner::Emulator;
 use crate::runner::{ControllerReport, ControllerSide, EmulatorSide, LiveCounters};
 use crate::scenario;
-use crate::stats::percentiles;
 use crate::summary::{junit_xml, BusLoad, FrameCounts, Summary};
 use crate::BenchError;
 use drivers::timing::BitTiming;
@@ -23,8 +22,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-/// Longest run, s: the per-cycle samples (≈ 240 B each at 1 kHz, ≈ 3.5 GB for
-/// 4 h) are allocated and locked before the first cycle.
+/// Longest run, s (the record grows ≈ 1 GB per hour; what the controller keeps
+/// of its cycles is bounded, [`crate::cycle_log`]).
 pub const MAX_DURATION_S: f64 = 4.0 * 3600.0;
 
 /// Which backend carries the bus.
@@ -516,6 +515,7 @@ async fn run_inner(
                 record_frames: !run_ctrl,
                 rt_priority: Some((s.timing.rt_priority - 10).max(1)),
                 framing,
+                late_report_ns: period_ns,
             };
             Some(
                 std::thread::Builder::new()
@@ -756,43 +756,20 @@ async fn run_inner(
         ..Default::default()
     };
     if let Some(r) = &report {
-        let n = r.samples.len();
-        summary.cycles = n as u64;
+        let st = &r.stats;
+        let n = st.cycles;
+        summary.cycles = n;
         summary.duration_s = n as f64 / s.cycle_hz;
-        summary.missed_cycles = r.samples.iter().filter(|c| c.missed).count() as u64;
-        summary.jitter_us = percentiles(
-            &mut r
-                .samples
-                .iter()
-                .map(|c| c.wake_late_ns.max(0) as f64 * 1e-3)
-                .collect::<Vec<_>>(),
-        );
-        summary.latency_us = percentiles(
-            &mut r
-                .samples
-                .iter()
-                .filter(|c| c.frames_rx > 0)
-                .map(|c| c.latency_ns as f64 * 1e-3)
-                .collect::<Vec<_>>(),
-        );
-        summary.round_trip_us = percentiles(
-            &mut r
-                .samples
-                .iter()
-                .filter(|c| c.frames_rx > 0)
-                .map(|c| c.round_trip_ns as f64 * 1e-3)
-                .collect::<Vec<_>>(),
-        );
-        summary.tet_us = percentiles(
-            &mut r
-                .samples
-                .iter()
-                .map(|c| c.tet_ns as f64 * 1e-3)
-                .collect::<Vec<_>>(),
-        );
-        summary.frames.late = r.samples.iter().map(|c| c.frames_late as u64).sum();
-        summary.frames.lost = r.samples.iter().map(|c| c.frames_lost as u64).sum();
+        summary.missed_cycles = st.missed;
+        summary.jitter_us = st.jitter_us();
+        summary.latency_us = st.latency.percentiles_us();
+        summary.round_trip_us = st.round_trip.percentiles_us();
+        summary.tet_us = st.tet.percentiles_us();
+        summary.frames.late = st.frames_late;
+        summary.frames.lost = st.frames_lost;
+        summary.series_decimated = r.series_decimated;
         summary.alarms = r.alarms;
+        summary.controller_late_cycles = r.controller_late_cycles;
         for (name, ids, h) in &r.health {
             let ids: Vec<String> = ids.iter().map(|id| format!("0x{id:03X}")).collect();
             if h.crc_errors + h.length_errors + h.lost_frames + h.repeated_frames > 0 {

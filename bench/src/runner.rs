@@ -8,7 +8,8 @@
 //! to last actuator frame out), task execution time (wake-up to last frame
 //! out), missed deadlines and late or lost frames, and hands a
 //! [`RecordItem::Cycle`] to the recorder's ring. Everything the cycle touches
-//! is allocated before the first cycle.
+//! is allocated before the first cycle; what it keeps of its cycles is bounded
+//! ([`crate::cycle_log`]).
 //!
 //! **Emulator side** ([`EmulatorSide::run`]): a [`BusNode`] hosted on a bus
 //! port: frames are applied on receipt, physics advanced between them.
@@ -258,14 +259,23 @@ pub struct ControllerSide {
 
 /// What the controller side hands back after its last cycle.
 pub struct ControllerReport {
-    /// Per-cycle samples.
+    /// Per-cycle samples: every cycle of the first
+    /// [`crate::cycle_log::SERIES_FULL_CYCLES`], then every n-th
+    /// (`series_decimated`).
     pub samples: Vec<CycleSample>,
+    /// How `samples` was thinned, or None when it holds every cycle.
+    pub series_decimated: Option<crate::cycle_log::SeriesDecimation>,
+    /// Counts and timing histograms over every cycle.
+    pub stats: crate::cycle_log::CycleStats,
     /// Real-time setup outcome.
     pub rt: crate::rt::RtReport,
     /// Names of the state slots (as in [`CycleSample::state`]).
     pub state_names: Vec<&'static str>,
     /// Alarms raised (transitions into the alarm state).
     pub alarms: u64,
+    /// Cycles without fresh sensors in which the controller itself woke too
+    /// late for a whole receive window: not counted toward the sensor timeout.
+    pub controller_late_cycles: u64,
     /// Frames dropped by the recorder ring on this side.
     pub record_dropped: u64,
     /// Cumulative driver health at the end, with the IDs each driver reads.
@@ -385,9 +395,15 @@ impl ControllerSide {
         // Per route entry: inside a run of E2E failures (one event per run, as the
         // emulators log their commands' failures).
         let mut e2e_bad = vec![false; route.len()];
-        let mut samples: Vec<CycleSample> = Vec::with_capacity(self.cycles as usize + 1);
+        // Bounded whatever the run's length (crate::cycle_log).
+        let mut series = crate::cycle_log::SeriesKeeper::new(self.cycles);
+        let mut stats = crate::cycle_log::CycleStats::new();
         let mut outbox = Outbox::new();
         let mut stale_cycles: u32 = 0;
+        let mut controller_late_cycles = 0u64;
+        // Latest close of the receive window after the deadline: half of the
+        // nominal slack after the window stays for the law and the commands.
+        let window_latest_ns = self.window_ns + self.period_ns.saturating_sub(self.window_ns) / 2;
         let mut alarm = false;
         let mut alarms = 0u64;
         let mut sync_counter: u8 = 0;
@@ -435,7 +451,7 @@ impl ControllerSide {
             // Bounded: at most half the frame budget, and never past the window.
             let mut budget = MAX_RX_FRAMES_PER_CYCLE;
             let mut budget_hit = false;
-            let drain_end = deadline + self.window_ns / 2;
+            let drain_end = wake.max(deadline) + self.window_ns / 2;
             while let Ok(Some(rx)) = self.bus.recv_until(0) {
                 budget -= 1;
                 frames_late = frames_late.saturating_add(1);
@@ -468,8 +484,17 @@ impl ControllerSide {
                 d.begin_cycle();
             }
 
-            // Sensor frames until complete or the window closes.
-            let window_end = deadline + self.window_ns;
+            // Sensor frames until complete or the window closes. The window is
+            // measured from the SYNC that actually went out (the controller's own
+            // late wake-up must not eat it), and closes at the latest
+            // `window_latest_ns` after the deadline, so the control law and the
+            // commands still go out before the next deadline.
+            let window_end = sync_out
+                .saturating_add(self.window_ns)
+                .min(deadline + window_latest_ns)
+                .max(deadline + self.window_ns);
+            // The controller itself woke too late for a whole window.
+            let short_window = window_end < sync_out.saturating_add(self.window_ns);
             let mut frames_rx: u16 = 0;
             let mut last_in = 0u64;
             loop {
@@ -513,12 +538,22 @@ impl ControllerSide {
                 let h = d.end_rx();
                 fresh &= h.fresh;
             }
-            stale_cycles = if fresh {
-                0
+            // A cycle without fresh sensors whose window the controller's own
+            // lateness cut short says nothing about the sensors: it neither counts
+            // toward the sensor timeout nor resets it (counted apart, and already
+            // reported as a late or missed cycle). A real sensor fault still
+            // alarms after `sensor_timeout_cycles` cycles that kept time.
+            let controller_late = !fresh && short_window;
+            if controller_late {
+                controller_late_cycles += 1;
             } else {
-                stale_cycles.saturating_add(1)
-            };
-            if stale_cycles == 1 {
+                stale_cycles = if fresh {
+                    0
+                } else {
+                    stale_cycles.saturating_add(1)
+                };
+            }
+            if stale_cycles == 1 && !fresh && !controller_late {
                 // One event at the start of a gap, whatever its length.
                 self.event(EventKind::DeadlineMiss, 1, 0.0);
             }
@@ -596,9 +631,8 @@ impl ControllerSide {
             s.reference[..n_ref].copy_from_slice(&reference[..n_ref]);
             s.state[..n_state].copy_from_slice(&state);
             s.command[..commands.len()].copy_from_slice(&commands);
-            if samples.len() < samples.capacity() {
-                samples.push(s);
-            }
+            series.push(&s);
+            stats.record(&s);
             self.recorder.push(RecordItem::Cycle(CycleRecord {
                 cycle: k,
                 wall_ns: self.bus.wall_ns(),
@@ -665,10 +699,13 @@ impl ControllerSide {
             .map(|d| (d.name().to_string(), d.rx_ids(), d.end_rx()))
             .collect();
         Ok(ControllerReport {
-            samples,
+            series_decimated: series.decimation(),
+            samples: series.into_samples(),
+            stats,
             rt,
             state_names,
             alarms,
+            controller_late_cycles,
             record_dropped: self.recorder.dropped(),
             health,
             t0_ns: t0,
@@ -953,7 +990,16 @@ pub struct EmulatorSide<N: BusNode + EmulatorEvents> {
     pub rt_priority: Option<i32>,
     /// Classic or FD frames on the wire.
     pub framing: Framing,
+    /// Report a frame that waited longer than this in the port's queue before
+    /// the emulator took it (its own host stalled it), ns; 0: never.
+    pub late_report_ns: u64,
 }
+
+/// `info` event code of the emulators: their host held them off the bus
+/// (a received frame waited `value` s in the queue before they took it). The
+/// controller then sees its devices fall silent although nothing failed:
+/// `bench faults` names the alarms that fall in such a stall.
+pub const INFO_EMULATOR_STALLED: u32 = 1;
 
 impl<N: BusNode + EmulatorEvents> EmulatorSide<N> {
     /// Host the node until the end time or the stop flag. Returns the node.
@@ -966,6 +1012,7 @@ impl<N: BusNode + EmulatorEvents> EmulatorSide<N> {
         };
         let mut out = Outbox::new();
         let mut t_last = self.bus.now_ns();
+        let mut stalled = false;
         while !self.stop.load(Ordering::Relaxed) && t_last < self.until_ns {
             let wake = t_last + self.node.max_step_ns();
             match self.bus.recv_until(wake) {
@@ -975,7 +1022,22 @@ impl<N: BusNode + EmulatorEvents> EmulatorSide<N> {
                         self.recorder.push(rx_item(self.bus_index, &rx));
                     }
                     // Kernel stamps may precede the last physics step by a few µs.
-                    t_last = t_last.max(rx.mono_ns.min(self.bus.now_ns()));
+                    let now = self.bus.now_ns();
+                    let waited = now.saturating_sub(rx.mono_ns);
+                    let late = self.late_report_ns > 0 && waited > self.late_report_ns;
+                    if late && !stalled {
+                        // One event per stall: when it ended, and how long it held the frame.
+                        self.recorder.push(RecordItem::Event(EventRecord {
+                            wall_ns: self.bus.wall_ns(),
+                            mono_ns: now,
+                            source: 1,
+                            kind: EventKind::Info,
+                            code: INFO_EMULATOR_STALLED,
+                            value: waited as f64 * 1e-9,
+                        }));
+                    }
+                    stalled = late;
+                    t_last = t_last.max(rx.mono_ns.min(now));
                     self.node.advance_to(t_last, &mut out);
                     self.node.on_frame(
                         &RxFrame {

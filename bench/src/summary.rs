@@ -109,6 +109,12 @@ pub struct Summary {
     pub realtime_emulators: Option<crate::rt::RtReport>,
     /// Sensor alarms raised by the controller side.
     pub alarms: u64,
+    /// Cycles without fresh sensors in which the controller itself woke too late
+    /// for a whole receive window (not counted toward the sensor timeout).
+    pub controller_late_cycles: u64,
+    /// The per-cycle series the signal metrics and reports use was thinned
+    /// after this time (runs longer than 5 min at 1 kHz); null: every cycle kept.
+    pub series_decimated: Option<crate::cycle_log::SeriesDecimation>,
     /// Per device driver: E2E and length checks on the frames it read.
     pub drivers: BTreeMap<String, DriverCounts>,
     /// Emulator-side counters (watchdog trips, E2E failures seen by devices).

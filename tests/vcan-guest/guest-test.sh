@@ -246,6 +246,84 @@ for sc in ${SCENARIOS:-$SCENARIO}; do
     run_split "$sc" "$OUT/$sc"
 done
 
+# FAULTS=1 (guest.env): a small fault campaign over the vxcan pair (fin servo,
+# scenario $FAULT_SCENARIO: stop_on_alarm on). Faults come from the controller's
+# fault layer (--fault, as on every bus); a node crash is the emulator process
+# killed with SIGKILL, then started afresh. candump on vxcan0 is the independent
+# capture. Judged on the host by check_vcan_faults.py. Each case: out/faults/<case>/.
+# fault_case NAME D SPEC...: emulators, candump, then the controller with --fault SPEC.
+fault_case() {
+    name="$1"; fd="$2"; shift 2
+    dir="$OUT/faults/$name"; mkdir -p "$dir/emu" "$dir/ctrl"
+    fargs=""; for f in "$@"; do fargs="$fargs --fault $f"; done
+    step "faults: $name: $*"
+    ( timeout $((fd + 60)) $RT_EMU "$IP" netns exec "$NS_EMU" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan1 \
+        --side emulators --duration $((fd + 3)) --quiet --out "$dir/emu" > "$dir/emu.stdout" 2>&1
+      echo $? > "$dir/emu.exit" ) &
+    EMU_PID=$!
+    sleep 1
+    CAPTURE="$(mktemp /tmp/candump.XXXXXX)"
+    $RT "$IP" netns exec "$NS_CTRL" candump -r 33554432 -L vxcan0 > "$CAPTURE" &
+    CANDUMP_PID=$!
+    sleep 0.3
+    # shellcheck disable=SC2086
+    timeout $((fd + 60)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan0 --side controller \
+        --duration "$fd" --quiet $fargs --out "$dir/ctrl" > "$dir/ctrl.stdout" 2>&1
+    echo $? > "$dir/ctrl.exit"
+    wait "$EMU_PID"
+    fault_capture_done "$dir"
+}
+# fault_capture_done DIR: drain candump (as run_split does) into DIR/candump.log.
+fault_capture_done() {
+    i=0; last=-1; size="$(wc -c < "$CAPTURE")"
+    while [ "$size" != "$last" ] && [ "$i" -lt 60 ]; do
+        last="$size"; sleep 1; i=$((i + 1)); size="$(wc -c < "$CAPTURE")"
+    done
+    stop_int "$CANDUMP_PID"; CANDUMP_PID=""
+    cp "$CAPTURE" "$1/candump.log" && rm -f "$CAPTURE"
+    sync
+    step "faults: $(basename "$1"): controller exited $(cat "$1/ctrl.exit"), $(wc -l < "$1/candump.log") frames captured"
+}
+# kill_case D KILL_AT_S DOWN_S: the emulator process is SIGKILLed KILL_AT_S after the
+# controller started and a new one started DOWN_S later, in the same namespace.
+kill_case() {
+    fd="$1"; kill_at="$2"; down="$3"
+    dir="$OUT/faults/emulator-killed"; mkdir -p "$dir/emu" "$dir/emu2" "$dir/ctrl"
+    step "faults: emulator-killed: SIGKILL at +$kill_at s, restart $down s later"
+    "$IP" netns exec "$NS_EMU" $RT_EMU "$BENCH" run "$FAULT_SCENARIO" --bus vxcan1 --side emulators \
+        --duration $((fd + 3)) --quiet --out "$dir/emu" > "$dir/emu.stdout" 2>&1 &
+    EMU_PID=$!
+    sleep 1
+    CAPTURE="$(mktemp /tmp/candump.XXXXXX)"
+    $RT "$IP" netns exec "$NS_CTRL" candump -r 33554432 -L vxcan0 > "$CAPTURE" &
+    CANDUMP_PID=$!
+    sleep 0.3
+    ( timeout $((fd + 60)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan0 \
+        --side controller --duration "$fd" --quiet --out "$dir/ctrl" > "$dir/ctrl.stdout" 2>&1
+      echo $? > "$dir/ctrl.exit" ) &
+    CTRL_PID=$!
+    sleep "$kill_at"
+    # `ip netns exec` execs the bench in place: EMU_PID is the bench itself.
+    kill -KILL "$EMU_PID" 2>/dev/null; wait "$EMU_PID" 2>/dev/null
+    echo "$(uptime_s) killed" >> "$dir/kill.txt"
+    sleep "$down"
+    ( timeout $((fd + 60)) $RT_EMU "$IP" netns exec "$NS_EMU" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan1 \
+        --side emulators --duration $((fd - kill_at - down + 3)) --quiet --out "$dir/emu2" > "$dir/emu2.stdout" 2>&1
+      echo $? > "$dir/emu2.exit" ) &
+    EMU2_PID=$!
+    echo "$(uptime_s) restarted" >> "$dir/kill.txt"
+    wait "$CTRL_PID"
+    wait "$EMU2_PID" 2>/dev/null
+    fault_capture_done "$dir"
+}
+if [ "${FAULTS:-0}" = 1 ]; then
+    FD="${FAULT_D:-4}"
+    fault_case drop-10pct "$FD" "drop:p=0.1@1+1"
+    fault_case drop-burst-200 "$FD" "drop:burst=200,id=0x181,dir=rx@1"
+    fault_case corrupt "$FD" "corrupt:id=0x182,dir=rx@1+0.5"
+    kill_case "${FAULT_KILL_D:-10}" 3 1
+fi
+
 # IDENTIFY (guest.env): `bench identify` over kernel vcan, one process with
 # both sides on one vcan interface (each side's socket sees the other's frames).
 if [ -n "${IDENTIFY:-}" ]; then

@@ -129,6 +129,13 @@ if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
     # In the guest: wall-clock time on the kernel's vcan (no --sim-time).
     printf 'IDENTIFY=mivida\nIDENTIFY_ARGS="%s"\n' "${IDENTIFY_ARGS/--sim-time /}" >> "$SHARE/guest.env"
 fi
+# The guest's fault campaign (guest-test.sh FAULTS=1, judged by check_vcan_faults.py):
+# the fin servo with stop_on_alarm on, so an alarm commands the safe state.
+if [ "${HILBENCH_VCAN_FAULTS:-1}" = 1 ]; then
+    sed 's/^stop_on_alarm = false/stop_on_alarm = true/' "$REPO/scenarios/fin-servo.toml" > "$SHARE/fin-servo-stop.toml"
+    grep -q '^stop_on_alarm = true' "$SHARE/fin-servo-stop.toml" || { log "fin-servo.toml: no stop_on_alarm line to turn on"; exit 2; }
+    printf 'FAULTS=1\nFAULT_SCENARIO="$SHARE/fin-servo-stop.toml"\n' >> "$SHARE/guest.env"
+fi
 if [ "$MODE" = auto ]; then
     if python3 -c 'import socket; socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)' 2>/dev/null; then
         MODE=host
@@ -160,6 +167,10 @@ for sc in $SCENARIOS; do
     log "check: $sc"
     python3 "$HERE/check_vcan_run.py" "$SHARE/out/$sc" --ref "$REF/$sc" || crc=1
 done
+if [ "${HILBENCH_VCAN_FAULTS:-1}" = 1 ]; then
+    log "check: fault campaign"
+    python3 "$HERE/check_vcan_faults.py" "$SHARE/out/faults" || crc=1
+fi
 if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
     log "check: identify"
     python3 "$HERE/check_vcan_identify.py" "$SHARE/out" --ref "$REF/identify" || crc=1

@@ -198,7 +198,11 @@ impl<B: CanBus> FaultLayer<B> {
             spec.validate()?;
             let own = spec.side() == cfg.side;
             let mirrored = !own;
-            let (tx, rx) = if own {
+            // A stall acts on the sleep, never on a frame (and only on its own side).
+            let stall_here = own && spec.kind == FaultKind::Stall;
+            let (tx, rx) = if spec.kind == FaultKind::Stall {
+                (false, false)
+            } else if own {
                 (spec.dir().tx(), spec.dir().rx())
             } else if cfg.mirror_peer {
                 match spec.kind {
@@ -260,7 +264,7 @@ impl<B: CanBus> FaultLayer<B> {
                 tx,
                 rx,
                 mirrored,
-                mine: tx || rx,
+                mine: tx || rx || stall_here,
                 start_ns,
                 end_ns: window_ns.map(|d| start_ns.saturating_add(d)),
                 p: spec.probability(),
@@ -273,7 +277,7 @@ impl<B: CanBus> FaultLayer<B> {
                 babble_frame,
                 babble_ns_per_frame: babble_ns_per_frame.max(1),
                 babble_sent: 0,
-                delegated: !tx && !rx,
+                delegated: !tx && !rx && !stall_here,
                 window: Window::Before,
                 rng,
                 stats: FaultStats {
@@ -421,6 +425,32 @@ impl<B: CanBus> FaultLayer<B> {
             }
         }
         self.release_tx(now);
+    }
+
+    /// How late a sleep to `deadline` returns: the longest `stall` that is
+    /// active at the deadline and draws a hit (one draw per fault and sleep).
+    fn stall(&mut self, deadline: u64) -> u64 {
+        let mut late = 0;
+        for i in 0..self.faults.len() {
+            let f = &mut self.faults[i];
+            if f.kind != FaultKind::Stall || !f.mine || f.delegated || !f.active_at(deadline) {
+                continue;
+            }
+            f.stats.matched += 1;
+            if f.rng.gen::<f64>() < f.p {
+                f.stats.injected += 1;
+                let d = f.delay_ns;
+                late = late.max(d);
+                self.record(
+                    deadline,
+                    i,
+                    FaultAction::Stalled { late_ns: d },
+                    0,
+                    Direction::Both,
+                );
+            }
+        }
+        late
     }
 
     /// Babble frames due by `now`, at most [`BABBLE_MAX_PER_CALL`].
@@ -738,7 +768,7 @@ impl<B: CanBus> FaultLayer<B> {
                     self.record(now, i, FaultAction::Suppressed, id, dir);
                     return Verdict::Consumed;
                 }
-                FaultKind::Babble => {}
+                FaultKind::Babble | FaultKind::Stall => {}
             }
         }
         Verdict::Pass { dup }
@@ -972,8 +1002,10 @@ impl<B: CanBus> CanBus for FaultLayer<B> {
         self.inner.wall_ns()
     }
 
-    /// Sleep until the deadline, waking to release held frames and babble on time.
+    /// Sleep until the deadline, waking to release held frames and babble on
+    /// time; a `stall` fault active at the deadline makes it return late.
     fn sleep_until(&mut self, deadline_mono_ns: u64) {
+        let deadline_mono_ns = deadline_mono_ns.saturating_add(self.stall(deadline_mono_ns));
         loop {
             let now = self.inner.now_ns();
             self.tick(now);

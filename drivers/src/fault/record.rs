@@ -74,6 +74,11 @@ pub enum FaultAction {
     BusOffRecovered,
     /// A held-frame queue was full: the frame passed unchanged.
     Overflow,
+    /// `stall`: this cycle's sleep returns `late_ns` past its deadline.
+    Stalled {
+        /// How late the sleep returns, ns.
+        late_ns: u64,
+    },
     /// The kernel reported an error frame (class mask, TEC, REC; bus-off and
     /// error-passive flags). `fault_index` is [`EXTERNAL_FAULT_INDEX`].
     KernelError {
@@ -111,6 +116,7 @@ impl FaultAction {
             FaultAction::BusOffRefused => "bus-off-refused",
             FaultAction::BusOffRecovered => "bus-off-recovered",
             FaultAction::Overflow => "overflow",
+            FaultAction::Stalled { .. } => "stalled",
             FaultAction::KernelError { .. } => "kernel-error",
         }
     }
@@ -122,6 +128,7 @@ impl FaultAction {
         match *self {
             FaultAction::Delayed { delay_ns } => delay_ns as f64 * 1e-9,
             FaultAction::Released { held_ns } => held_ns as f64 * 1e-9,
+            FaultAction::Stalled { late_ns } => late_ns as f64 * 1e-9,
             FaultAction::Corrupted { byte, bit } => f64::from(byte) * 8.0 + f64::from(bit),
             FaultAction::DlcChanged { to, .. } => f64::from(to),
             FaultAction::Babbled { frames, .. } => f64::from(frames),

@@ -33,11 +33,15 @@ pub enum FaultKind {
     Restart,
     /// This side's controller goes bus-off.
     BusOff,
+    /// The controller's host does not keep time: a cycle's sleep to its
+    /// deadline returns `us` µs late (with probability `p` per cycle), as a
+    /// descheduled real-time thread would. Acts on no frame.
+    Stall,
 }
 
 impl FaultKind {
     /// Every kind, in the order of the docs.
-    pub const ALL: [FaultKind; 11] = [
+    pub const ALL: [FaultKind; 12] = [
         FaultKind::Drop,
         FaultKind::Delay,
         FaultKind::Duplicate,
@@ -49,6 +53,7 @@ impl FaultKind {
         FaultKind::Silent,
         FaultKind::Restart,
         FaultKind::BusOff,
+        FaultKind::Stall,
     ];
 
     /// The name on the command line and in scenario files.
@@ -65,6 +70,7 @@ impl FaultKind {
             FaultKind::Silent => "silent",
             FaultKind::Restart => "restart",
             FaultKind::BusOff => "bus-off",
+            FaultKind::Stall => "stall",
         }
     }
 
@@ -80,6 +86,7 @@ impl FaultKind {
             FaultKind::Babble => &["id", "load", "len", "side"],
             FaultKind::Silent => &["id", "side"],
             FaultKind::Restart | FaultKind::BusOff => &["side"],
+            FaultKind::Stall => &["us", "p"],
         }
     }
 
@@ -406,6 +413,12 @@ impl FaultSpec {
                 }
                 _ => {}
             }
+        }
+        if self.kind == FaultKind::Stall && self.us.is_none_or(|us| us == 0) {
+            return Err(err(
+                "stall".into(),
+                "needs us=N (N > 0): how late the cycle wakes",
+            ));
         }
         if let Some(id) = self.id {
             if id > crate::frame::MAX_EXTENDED_ID {

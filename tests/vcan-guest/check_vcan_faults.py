@@ -1,0 +1,177 @@
+#!/usr/bin/env python3
+"""Judge the guest's fault campaign over kernel vcan (guest-test.sh, FAULTS=1).
+
+    check_vcan_faults.py OUT/faults
+
+Each case directory holds ctrl/run.mcap (the controller's record), candump.log
+(the independent capture on vxcan0) and the bench's exit codes. Faults come from
+the controller's fault layer (--fault); `emulator-killed` is the emulator
+process killed with SIGKILL and started afresh.
+
+Gated (none of these depends on how late TCG's timers wake the cycle):
+  - the controller side exited 0 or 1 (1: a metric bound failed; faulted runs fail
+    control bounds by design), never 2 or by a signal;
+  - detected: the fault's own evidence in the record after its first injection
+    (E2E loss counts or a deadline miss for drops, an `e2e_error` on 0x182 and
+    CRC failures equal to the corruptions injected for `corrupt`, a
+    `sensor_timeout` for the burst and the kill);
+  - safe state (burst, corrupt, kill): a FIN_CMD with FinEnable = 0 sent after the
+    first alarm and before it cleared (the record's decoded FIN_CMD);
+  - recovered (burst, corrupt, kill): a `sensor_recovered` after the last alarm, and
+    (kill) FIN_FB frames from the restarted process in candump after the gap;
+  - frames missing from record = 0: per ID, frames candump saw minus frames on
+    /can/vxcan0/frames minus received frames a fault hid from the node.
+Not gated, printed: detection latency in cycles (TCG wakes 20-90 % of the guest's
+cycles late; the kept-time rule of the runner then stretches it), alarms per
+case, missed cycles, controller-late cycles.
+"""
+import json
+import os
+import re
+import sys
+
+from mcap.reader import make_reader
+
+CANDUMP_RE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]+)#")
+FIN_FB, ACCEL = 0x181, 0x182
+
+
+def read_record(path):
+    rec = {"frames": {}, "events": [], "faults": [], "cmds": [], "fb_rx": []}
+    with open(path, "rb") as f:
+        for _, ch, m in make_reader(f).iter_messages():
+            t = ch.topic
+            if t.startswith("/can/") and t.endswith("/frames"):
+                v = json.loads(m.data)
+                rec["frames"][v["id"]] = rec["frames"].get(v["id"], 0) + 1
+                if v["id"] == FIN_FB and v["dir"] == "rx":
+                    rec["fb_rx"].append(v["wall_ns"])
+            elif t.endswith("/decoded/FIN_CMD"):
+                v = json.loads(m.data)
+                if v.get("dir") == "tx":
+                    rec["cmds"].append((m.publish_time, v.get("FinEnable", 1.0)))
+            elif t == "/bench/events":
+                rec["events"].append(json.loads(m.data))
+            elif t == "/bench/faults":
+                rec["faults"].append(json.loads(m.data))
+    return rec
+
+
+def read_candump(path):
+    per_id, fb_wall_ns = {}, []
+    with open(path) as f:
+        for line in f:
+            m = CANDUMP_RE.match(line)
+            if not m:
+                continue
+            cid = int(m.group(3), 16)
+            per_id[cid] = per_id.get(cid, 0) + 1
+            if cid == FIN_FB:
+                fb_wall_ns.append(int(float(m.group(1)) * 1e9))
+    return per_id, fb_wall_ns
+
+
+def judge(case, d):
+    why, info = [], {}
+    rc = open(os.path.join(d, "ctrl.exit")).read().strip() if os.path.exists(os.path.join(d, "ctrl.exit")) else "?"
+    if rc not in ("0", "1"):
+        return [f"controller side exited {rc}"], info
+    rec = read_record(os.path.join(d, "ctrl", "run.mcap"))
+    summ = json.load(open(os.path.join(d, "ctrl", "summary.json")))
+    dump, dump_fb = read_candump(os.path.join(d, "candump.log"))
+    ev = rec["events"]
+    ctrl = [e for e in ev if e["source"] == "controller"]
+    alarms = [e["mono_ns"] for e in ctrl if e["kind"] == "sensor_timeout"]
+    recov = [e["mono_ns"] for e in ctrl if e["kind"] == "sensor_recovered"]
+    injections = [x for x in rec["faults"] if x["action"] not in ("window-begin", "window-end", "released")]
+    first = min((x["mono_ns"] for x in injections), default=None)
+    # Frames missing from the record (one-sided: the record may hold frames the
+    # starved guest's kernel dropped after write(), check_vcan_run.py's business).
+    hidden = {}
+    for x in rec["faults"]:
+        if x.get("dir") == "rx" and x["action"] in ("dropped", "suppressed"):
+            hidden[x["id"]] = hidden.get(x["id"], 0) + 1
+    missing = {cid: n - rec["frames"].get(cid, 0) - hidden.get(cid, 0) for cid, n in dump.items()}
+    missing = {hex(k): v for k, v in missing.items() if v > 0}
+    info.update(
+        alarms=len(alarms),
+        missed_cycles=summ.get("missed_cycles"),
+        controller_late_cycles=summ.get("controller_late_cycles"),
+        injected=summ.get("faults_injected"),
+        frames_missing_from_record=sum(missing.values()),
+    )
+    if missing:
+        why.append(f"frames in candump missing from the record: {missing}")
+
+    def detected_after(pred):
+        t = [e["mono_ns"] for e in ctrl if pred(e) and (first is None or e["mono_ns"] >= first)]
+        return min(t) if t else None
+
+    if case == "emulator-killed":
+        first = min(alarms) if alarms else None
+    elif first is None:
+        why.append("no injection recorded on /bench/faults")
+    if case.startswith("drop-10pct"):
+        lost = summ.get("frames", {}).get("lost", 0)
+        t = detected_after(lambda e: e["kind"] in ("deadline_miss", "e2e_error", "sensor_timeout"))
+        if lost == 0 and t is None:
+            why.append("drops not detected (no E2E loss, no deadline miss)")
+    if case == "corrupt":
+        crc = summ.get("drivers", {}).get("accel", {}).get("crc_errors", 0)
+        n = summ.get("faults_injected", {}).get("corrupt", 0)
+        info["crc_errors"] = crc
+        if n == 0 or crc != n:
+            why.append(f"{n} corruptions injected, {crc} CRC failures counted")
+        if detected_after(lambda e: e["kind"] == "e2e_error" and e["code"] == ACCEL) is None:
+            why.append("no e2e_error event for 0x182")
+    if case in ("drop-burst-200", "corrupt", "emulator-killed"):
+        if not alarms:
+            why.append("no sensor_timeout alarm")
+        else:
+            a = min(alarms)
+            if first is not None and case != "emulator-killed":
+                info["detected_after_cycles"] = max(0, (a - first) // 1_000_000)
+            clear = min((r for r in recov if r > a), default=None)
+            safe = [t for t, en in rec["cmds"] if t >= a and (clear is None or t <= clear) and en == 0.0]
+            if not safe:
+                why.append("no FinEnable = 0 command between the alarm and its recovery")
+            if not any(r > max(alarms) for r in recov):
+                why.append("did not recover after the last alarm")
+    if case == "emulator-killed":
+        # The restarted process answers: FIN_FB on the wire after the longest gap.
+        gaps = [(b - a, b) for a, b in zip(dump_fb, dump_fb[1:])]
+        if not gaps:
+            why.append("no FIN_FB in candump")
+        else:
+            gap, after = max(gaps)
+            n_after = sum(1 for t in dump_fb if t >= after)
+            info["silence_s"] = round(gap * 1e-9, 3)
+            info["fin_fb_after_restart"] = n_after
+            if gap < 500_000_000 or n_after < 100:
+                why.append(f"no restart seen in candump (longest FIN_FB gap {gap * 1e-9:.3f} s, {n_after} frames after it)")
+    return why, info
+
+
+def main():
+    if len(sys.argv) != 2:
+        print(__doc__)
+        return 2
+    root = sys.argv[1]
+    cases = sorted(c for c in os.listdir(root) if os.path.isdir(os.path.join(root, c))) if os.path.isdir(root) else []
+    expected = {"drop-10pct", "drop-burst-200", "corrupt", "emulator-killed"}
+    bad = 0
+    for c in sorted(expected - set(cases)):
+        print(f"FAIL {c}: not run")
+        bad += 1
+    for c in cases:
+        try:
+            why, info = judge(c, os.path.join(root, c))
+        except (OSError, ValueError, KeyError) as e:
+            why, info = [f"cannot read the case: {e}"], {}
+        print(f"{'FAIL' if why else 'ok  '} {c}: {'; '.join(why) if why else 'detected, safe, recovered as expected'} {json.dumps(info)}")
+        bad += bool(why)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
