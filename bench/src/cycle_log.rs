@@ -113,7 +113,7 @@ impl SeriesKeeper {
     /// Keep this cycle's sample if its turn (hot path: never grows the buffer).
     #[inline]
     pub fn push(&mut self, s: &CycleSample) {
-        let keep = self.seen < self.head || (self.seen - self.head) % self.stride == 0;
+        let keep = self.seen < self.head || (self.seen - self.head).is_multiple_of(self.stride);
         if self.seen >= self.head && self.stride > 1 && self.first_thinned_t_s.is_none() {
             self.first_thinned_t_s = Some(s.t_s);
         }
@@ -148,10 +148,10 @@ mod tests {
             latency_ns: 20_000 + k % 7,
             round_trip_ns: 100_000 + k % 13,
             tet_ns: 30_000,
-            missed: k % 1000 == 0,
+            missed: k.is_multiple_of(1000),
             fresh: true,
-            frames_rx: (k % 10 != 0) as u16 * 2,
-            frames_late: (k % 100 == 0) as u16,
+            frames_rx: u16::from(!k.is_multiple_of(10)) * 2,
+            frames_late: u16::from(k.is_multiple_of(100)),
             frames_lost: 0,
             reference: [0.0; crate::runner::MAX_REF],
             state: [k as f64; crate::runner::MAX_STATE],
