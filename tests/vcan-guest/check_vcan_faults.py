@@ -19,8 +19,10 @@ Gated (none of these depends on how late TCG's timers wake the cycle):
     first alarm and before it cleared (the record's decoded FIN_CMD);
   - recovered (burst, corrupt, kill): a `sensor_recovered` after the last alarm, and
     (kill) FIN_FB frames from the restarted process in candump after the gap;
-  - frames missing from record = 0: per ID, frames candump saw minus frames on
-    /can/vxcan0/frames minus received frames a fault hid from the node.
+  - frames missing from record = 0: per ID, frames candump saw up to the record's
+    last frame minus frames on /can/vxcan0/frames minus received frames a fault
+    hid from the node (candump's frames after the record's end: answers to SYNCs
+    the starved emulators send after the controller stopped, counted, printed).
 Not gated, printed: detection latency in cycles (TCG wakes 20-90 % of the guest's
 cycles late; the kept-time rule of the runner then stretches it), alarms per
 case, missed cycles, controller-late cycles.
@@ -37,13 +39,14 @@ FIN_FB, ACCEL = 0x181, 0x182
 
 
 def read_record(path):
-    rec = {"frames": {}, "events": [], "faults": [], "cmds": [], "fb_rx": []}
+    rec = {"frames": {}, "events": [], "faults": [], "cmds": [], "fb_rx": [], "last_wall_ns": 0}
     with open(path, "rb") as f:
         for _, ch, m in make_reader(f).iter_messages():
             t = ch.topic
             if t.startswith("/can/") and t.endswith("/frames"):
                 v = json.loads(m.data)
                 rec["frames"][v["id"]] = rec["frames"].get(v["id"], 0) + 1
+                rec["last_wall_ns"] = max(rec["last_wall_ns"], v["wall_ns"])
                 if v["id"] == FIN_FB and v["dir"] == "rx":
                     rec["fb_rx"].append(v["wall_ns"])
             elif t.endswith("/decoded/FIN_CMD"):
@@ -57,18 +60,25 @@ def read_record(path):
     return rec
 
 
-def read_candump(path):
-    per_id, fb_wall_ns = {}, []
+def read_candump(path, until_wall_ns):
+    """Frames per ID up to `until_wall_ns` (the record's last frame: answers the
+    emulators send after the controller stopped listening cannot be in its
+    record), the count after it, and FIN_FB's kernel times."""
+    per_id, fb_wall_ns, after = {}, [], 0
     with open(path) as f:
         for line in f:
             m = CANDUMP_RE.match(line)
             if not m:
                 continue
             cid = int(m.group(3), 16)
+            t_ns = int(m.group(1).replace(".", "")) * 1000
+            if t_ns > until_wall_ns:
+                after += 1
+                continue
             per_id[cid] = per_id.get(cid, 0) + 1
             if cid == FIN_FB:
-                fb_wall_ns.append(int(float(m.group(1)) * 1e9))
-    return per_id, fb_wall_ns
+                fb_wall_ns.append(t_ns)
+    return per_id, fb_wall_ns, after
 
 
 def judge(case, d):
@@ -78,7 +88,8 @@ def judge(case, d):
         return [f"controller side exited {rc}"], info
     rec = read_record(os.path.join(d, "ctrl", "run.mcap"))
     summ = json.load(open(os.path.join(d, "ctrl", "summary.json")))
-    dump, dump_fb = read_candump(os.path.join(d, "candump.log"))
+    dump, dump_fb, after = read_candump(os.path.join(d, "candump.log"), rec["last_wall_ns"])
+    info["candump_after_record_end"] = after
     ev = rec["events"]
     ctrl = [e for e in ev if e["source"] == "controller"]
     alarms = [e["mono_ns"] for e in ctrl if e["kind"] == "sensor_timeout"]
