@@ -257,6 +257,17 @@ pub struct ControllerSide {
     pub framing: Framing,
 }
 
+/// The controller's sensor-timeout state across cycles.
+#[derive(Debug, Default)]
+struct SensorWatch {
+    /// Consecutive stale cycles.
+    stale_cycles: u32,
+    /// The alarm stands.
+    alarm: bool,
+    /// Alarms raised (transitions).
+    alarms: u64,
+}
+
 /// What the controller side hands back after its last cycle.
 pub struct ControllerReport {
     /// Per-cycle samples: every cycle of the first
@@ -274,7 +285,8 @@ pub struct ControllerReport {
     /// Alarms raised (transitions into the alarm state).
     pub alarms: u64,
     /// Cycles without fresh sensors in which the controller itself woke too
-    /// late for a whole receive window: not counted toward the sensor timeout.
+    /// late for a whole receive window and whose answers came in by the next
+    /// cycle's drain: not counted toward the sensor timeout.
     pub controller_late_cycles: u64,
     /// Frames dropped by the recorder ring on this side.
     pub record_dropped: u64,
@@ -399,13 +411,12 @@ impl ControllerSide {
         let mut series = crate::cycle_log::SeriesKeeper::new(self.cycles);
         let mut stats = crate::cycle_log::CycleStats::new();
         let mut outbox = Outbox::new();
-        let mut stale_cycles: u32 = 0;
+        let mut sensors = SensorWatch::default();
+        let mut pending_late = false;
         let mut controller_late_cycles = 0u64;
         // Latest close of the receive window after the deadline: half of the
         // nominal slack after the window stays for the law and the commands.
         let window_latest_ns = self.window_ns + self.period_ns.saturating_sub(self.window_ns) / 2;
-        let mut alarm = false;
-        let mut alarms = 0u64;
         let mut sync_counter: u8 = 0;
         // Driver lifecycle start (off the hot path: NMT start-up, SDO, power-up).
         // A failure names the device; the drivers started before it are stopped
@@ -466,6 +477,17 @@ impl ControllerSide {
                     budget_hit = true;
                     break;
                 }
+            }
+
+            // The previous cycle's judgement, deferred (its window was cut short
+            // by the controller's own lateness): did its answers come in since?
+            if pending_late {
+                pending_late = false;
+                let arrived = self.drivers.iter().all(|d| d.cycle_complete());
+                if arrived {
+                    controller_late_cycles += 1;
+                }
+                self.judge_sensors(arrived, &mut sensors);
             }
 
             // SYNC opens the cycle (CANopen: counter 1..=240).
@@ -539,31 +561,17 @@ impl ControllerSide {
                 fresh &= h.fresh;
             }
             // A cycle without fresh sensors whose window the controller's own
-            // lateness cut short says nothing about the sensors: it neither counts
-            // toward the sensor timeout nor resets it (counted apart, and already
-            // reported as a late or missed cycle). A real sensor fault still
-            // alarms after `sensor_timeout_cycles` cycles that kept time.
-            let controller_late = !fresh && short_window;
-            if controller_late {
-                controller_late_cycles += 1;
+            // lateness cut short says nothing yet about the sensors: it is judged
+            // at the next cycle's drain. If the answers to its SYNC came in by
+            // then, the sensors were alive (counted in `controller_late_cycles`,
+            // the cycle is already a late or missed one); if not, it counts as a
+            // stale cycle, one cycle later. So a real sensor fault still alarms
+            // after `sensor_timeout_cycles` cycles, a controller that is late in
+            // every cycle included (at most one cycle later).
+            if !fresh && short_window {
+                pending_late = true;
             } else {
-                stale_cycles = if fresh {
-                    0
-                } else {
-                    stale_cycles.saturating_add(1)
-                };
-            }
-            if stale_cycles == 1 && !fresh && !controller_late {
-                // One event at the start of a gap, whatever its length.
-                self.event(EventKind::DeadlineMiss, 1, 0.0);
-            }
-            if !alarm && stale_cycles >= self.sensor_timeout_cycles {
-                alarm = true;
-                alarms += 1;
-                self.event(EventKind::SensorTimeout, stale_cycles, 0.0);
-            } else if alarm && fresh {
-                alarm = false;
-                self.event(EventKind::SensorRecovered, 0, 0.0);
+                self.judge_sensors(fresh, &mut sensors);
             }
 
             // Control law on SI signals.
@@ -583,7 +591,7 @@ impl ControllerSide {
             for (c, &(di, ci)) in commands.iter().zip(&cmd_route) {
                 driver_cmds[di][ci] = *c;
             }
-            let sending = if alarm && self.stop_on_alarm {
+            let sending = if sensors.alarm && self.stop_on_alarm {
                 for (d, cmds) in self.drivers.iter().zip(safe_cmds.iter_mut()) {
                     d.safe_commands(cmds);
                 }
@@ -704,7 +712,7 @@ impl ControllerSide {
             stats,
             rt,
             state_names,
-            alarms,
+            alarms: sensors.alarms,
             controller_late_cycles,
             record_dropped: self.recorder.dropped(),
             health,
@@ -712,6 +720,29 @@ impl ControllerSide {
             controller_metrics: self.controller.metrics(),
             stop_errors,
         })
+    }
+
+    /// One cycle's verdict on the sensors: count a stale cycle (a
+    /// `deadline_miss` event at the start of a gap), raise the alarm after
+    /// `sensor_timeout_cycles` of them, clear it on fresh data.
+    fn judge_sensors(&mut self, fresh: bool, w: &mut SensorWatch) {
+        w.stale_cycles = if fresh {
+            0
+        } else {
+            w.stale_cycles.saturating_add(1)
+        };
+        if w.stale_cycles == 1 {
+            // One event at the start of a gap, whatever its length.
+            self.event(EventKind::DeadlineMiss, 1, 0.0);
+        }
+        if !w.alarm && w.stale_cycles >= self.sensor_timeout_cycles {
+            w.alarm = true;
+            w.alarms += 1;
+            self.event(EventKind::SensorTimeout, w.stale_cycles, 0.0);
+        } else if w.alarm && fresh {
+            w.alarm = false;
+            self.event(EventKind::SensorRecovered, 0, 0.0);
+        }
     }
 
     /// Record and route one received frame; returns frames reported lost by E2E.

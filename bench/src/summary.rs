@@ -110,7 +110,8 @@ pub struct Summary {
     /// Sensor alarms raised by the controller side.
     pub alarms: u64,
     /// Cycles without fresh sensors in which the controller itself woke too late
-    /// for a whole receive window (not counted toward the sensor timeout).
+    /// for a whole receive window and whose answers came in by the next cycle's
+    /// drain (not counted toward the sensor timeout).
     pub controller_late_cycles: u64,
     /// The per-cycle series the signal metrics and reports use was thinned
     /// after this time (runs longer than 5 min at 1 kHz); null: every cycle kept.
