@@ -61,6 +61,10 @@ enum Command {
         /// 40, 50, 60, 70, 80, 85 for Table I).
         #[arg(long)]
         rho_hz: Option<f64>,
+        /// The emulators' plant clock, overriding the scenario's `timing.plant_clock`:
+        /// `wall` (the bus clock) or `sync` (one cycle of physics per SYNC; docs/plant-clock.md).
+        #[arg(long, value_name = "sync|wall")]
+        plant_clock: Option<crate::scenario::PlantClockDecl>,
     },
     /// Run the scenario once per fault of the campaign matrix plus a fault-free
     /// baseline: writes DIR/faults.json and DIR/junit.xml (one case per fault).
@@ -147,6 +151,10 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// The emulators' plant clock, overriding the scenario's `timing.plant_clock`:
+        /// `wall` or `sync` (one cycle of physics per SYNC; docs/plant-clock.md).
+        #[arg(long, value_name = "sync|wall")]
+        plant_clock: Option<crate::scenario::PlantClockDecl>,
     },
     /// Offline controller design: `autopilot` (the missile pitch autopilot's
     /// Glover–McFarlane designs in observer form) or `mivida` (the data-driven
@@ -316,6 +324,7 @@ fn real_main() -> Result<i32> {
             seed,
             controller,
             rho_hz,
+            plant_clock,
         } => {
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(1)
@@ -335,6 +344,7 @@ fn real_main() -> Result<i32> {
                 faults,
                 seed,
                 stop_on_alarm: None,
+                plant_clock,
             };
             let loaded = crate::scenario::load(&opts.scenario).ok();
             let lpv = loaded
@@ -484,6 +494,7 @@ fn real_main() -> Result<i32> {
             calibrate_accel,
             sim_time,
             quiet,
+            plant_clock,
         } => {
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(1)
@@ -539,6 +550,7 @@ fn real_main() -> Result<i32> {
             opts.calibrate_accel = calibrate_accel;
             opts.sim_time = sim_time;
             opts.progress = !quiet;
+            opts.plant_clock = plant_clock;
             let report = rt.block_on(crate::identify::identify(opts))?;
             let s = &report.summary;
             println!(

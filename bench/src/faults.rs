@@ -307,6 +307,7 @@ async fn run_case(
         faults: spec.iter().cloned().collect(),
         seed: opts.seed,
         stop_on_alarm: Some(true),
+        plant_clock: None,
     };
     let summary = crate::run::run_faulted(run_opts, fo).await?;
     res.missed_cycles = summary.missed_cycles;

@@ -472,9 +472,37 @@ pub fn reference(sc: &LoadedScenario) -> Result<Profile, BenchError> {
     parse_table(sc, "reference", &sc.scenario.reference)
 }
 
-/// The emulator side's node: every emulated device of the scenario, on one physics world.
-/// `None` when every device is external.
+/// The emulator side's node: every emulated device of the scenario, on one physics world,
+/// on the plant clock of `[timing] plant_clock` (`"sync"`: wrapped in
+/// [`plant_emulators::sync_clock::SyncClocked`]). `None` when every device is external.
 pub fn emulator(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchError> {
+    let node = emulator_on_bus_clock(sc)?;
+    match sc.scenario.timing.plant_clock {
+        crate::scenario::PlantClockDecl::Wall => Ok(node),
+        crate::scenario::PlantClockDecl::Sync => {
+            // CiA 402 drives boot (NMT, SDO, heartbeats) before the first SYNC,
+            // on timers the lockstep clock would hold still.
+            if let Some(d) = sc.scenario.devices.iter().find(|d| {
+                d.source == crate::scenario::DeviceSource::Emulated
+                    && d.profile.as_deref() == Some("cia402")
+            }) {
+                return Err(BenchError::Scenario(format!(
+                    "{}: timing.plant_clock = \"sync\" is not available with an emulated cia402 device ('{}': its boot-up runs before the first SYNC): use plant_clock = \"wall\"",
+                    sc.origin, d.name
+                )));
+            }
+            let period_ns = (1e9 / sc.scenario.cycle_hz).round() as u64;
+            let timeout_ns = sc.scenario.timing.plant_sync_timeout_ms.saturating_mul(1_000_000);
+            Ok(node.map(|n| {
+                Box::new(crate::runner::SyncClockedEmulator::new(
+                    n, period_ns, timeout_ns,
+                )) as Box<dyn Emulator>
+            }))
+        }
+    }
+}
+
+fn emulator_on_bus_clock(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchError> {
     if sc.has_device("mivida_pmas")
         || sc.has_device("mivida_accel")
         || sc.has_device("mivida_shaker")

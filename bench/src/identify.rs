@@ -91,9 +91,18 @@ pub struct IdentifyOptions {
     pub compare_min_coherence: f64,
     /// Show progress.
     pub progress: bool,
+    /// Override the scenario's `timing.plant_clock` (`--plant-clock`).
+    pub plant_clock: Option<crate::scenario::PlantClockDecl>,
 }
 
 impl IdentifyOptions {
+    /// The run overrides of every experiment: the plant clock alone.
+    fn clock_override(&self) -> crate::run::FaultOptions {
+        crate::run::FaultOptions {
+            plant_clock: self.plant_clock,
+            ..Default::default()
+        }
+    }
     /// Defaults for `scenario` on `bus`, writing to `out`.
     pub fn new(scenario: &str, bus: BusChoice, out: PathBuf) -> Self {
         IdentifyOptions {
@@ -120,6 +129,7 @@ impl IdentifyOptions {
             max_rel_err_pct: 1.0,
             compare_min_coherence: 0.99,
             progress: true,
+            plant_clock: None,
         }
     }
 }
@@ -141,6 +151,13 @@ pub struct ExperimentSummary {
     pub missed_cycles: u64,
     /// Frames lost by the E2E counters.
     pub frames_lost: u64,
+    /// Frames that arrived after their receive window (their cycle used the
+    /// previous value).
+    pub frames_late: u64,
+    /// Times the SYNC-clocked plant clock was released to the bus clock
+    /// (`plant_clock = "sync"`; 0 otherwise): with none, no frame lost and
+    /// none late, the experiment is the one the simulated bus runs.
+    pub plant_clock_releases: u64,
 }
 
 /// DIR/summary.json of `bench identify` (`hilbench.identify/1`).
@@ -152,6 +169,8 @@ pub struct IdentifySummary {
     pub scenario: String,
     /// Bus description.
     pub bus: String,
+    /// The emulators' plant clock of the experiments: `wall` or `sync`.
+    pub plant_clock: String,
     /// Samples per period, periods averaged, periods discarded.
     pub period_samples: usize,
     /// Averaged periods per experiment.
@@ -355,7 +374,7 @@ async fn calibrate_accel(
             opts.rest_s
         );
     }
-    let (_, samples, state_names) = crate::run::run_with_samples(
+    let (_, samples, state_names, _) = crate::run::run_with_samples_faulted(
         RunOptions {
             scenario: quiet_scenario.to_string(),
             bus: opts.bus.clone(),
@@ -366,6 +385,7 @@ async fn calibrate_accel(
             progress: opts.progress,
         },
         None,
+        opts.clock_override(),
     )
     .await?;
     let rest: Vec<Vec<f64>> = AXES
@@ -619,6 +639,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
             schema: "hilbench.identify/1",
             scenario: sc.scenario.name.clone(),
             bus: "none (exact model)".into(),
+            plant_clock: "none".into(),
             period_samples: n,
             periods: 0,
             transient_periods: 0,
@@ -738,6 +759,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
     let mut data: BTreeMap<String, Vec<Experiment>> = BTreeMap::new();
     let mut bus_desc = String::new();
     let mut wall_total = 0.0;
+    let mut plant_clock = String::new();
     let mut last_record = None;
     for (e, (frf_name, cmds, j, ms)) in plan.iter().enumerate() {
         let label = format!("{}-{}", frf_name.to_lowercase(), cmds[*j]);
@@ -772,8 +794,12 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
             progress: opts.progress,
         };
         let t0 = std::time::Instant::now();
-        let (summary, samples, state_names) =
-            crate::run::run_with_samples(run_opts, Some(Box::new(exc))).await?;
+        let (summary, samples, state_names, _) = crate::run::run_with_samples_faulted(
+            run_opts,
+            Some(Box::new(exc)),
+            opts.clock_override(),
+        )
+        .await?;
         let wall = t0.elapsed().as_secs_f64();
         wall_total += wall;
         bus_desc = summary.bus.clone();
@@ -805,7 +831,14 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
             wall_s: wall,
             missed_cycles: summary.missed_cycles,
             frames_lost: summary.frames.lost,
+            frames_late: summary.frames.late,
+            plant_clock_releases: summary
+                .emulator
+                .get("plant_clock_releases")
+                .copied()
+                .unwrap_or(0),
         });
+        plant_clock = summary.plant_clock.clone();
         data.entry(frf_name.clone()).or_default().push(exp);
         last_record = Some(dir.join("run.mcap"));
     }
@@ -825,6 +858,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
         f.metadata
             .insert("scenario".into(), sc.scenario.name.clone());
         f.metadata.insert("bus".into(), bus_desc.clone());
+        f.metadata.insert("plant_clock".into(), plant_clock.clone());
         f.metadata.insert(
             "excitation".into(),
             match (opts.split_band, opts.band_gain) {
@@ -1101,6 +1135,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
         schema: "hilbench.identify/1",
         scenario: sc.scenario.name.clone(),
         bus: bus_desc,
+        plant_clock,
         period_samples: n,
         periods: opts.periods,
         transient_periods: opts.transient_periods,

@@ -126,6 +126,8 @@ pub struct FaultOptions {
     pub seed: Option<u64>,
     /// Override the scenario's `timing.stop_on_alarm` (`bench faults` sets it).
     pub stop_on_alarm: Option<bool>,
+    /// Override the scenario's `timing.plant_clock` (`--plant-clock`).
+    pub plant_clock: Option<crate::scenario::PlantClockDecl>,
 }
 
 /// The fault layer on one port: on the simulated bus it hands babble and bus-off
@@ -261,6 +263,9 @@ async fn run_inner(
     }
     if let Some(stop) = fo.stop_on_alarm {
         sc.scenario.timing.stop_on_alarm = stop;
+    }
+    if let Some(clock) = fo.plant_clock {
+        sc.scenario.timing.plant_clock = clock;
     }
     let fault_specs: Vec<drivers::fault::FaultSpec> = sc
         .scenario
@@ -420,6 +425,10 @@ async fn run_inner(
     run_meta.insert("scenario_origin".to_string(), sc.origin.clone());
     run_meta.insert("bus".to_string(), bus_desc_full.clone());
     run_meta.insert("side".to_string(), opts.side.as_str().to_string());
+    run_meta.insert(
+        "plant_clock".to_string(),
+        s.timing.plant_clock.as_str().to_string(),
+    );
     run_meta.insert("duration_s".to_string(), duration_s.to_string());
     run_meta.insert("cycle_hz".to_string(), s.cycle_hz.to_string());
     run_meta.insert("git_rev".to_string(), git_rev());
@@ -431,6 +440,10 @@ async fn run_inner(
     );
     let mut cfg_meta = BTreeMap::new();
     cfg_meta.insert("seed".to_string(), s.seed.to_string());
+    cfg_meta.insert(
+        "plant_clock".to_string(),
+        s.timing.plant_clock.as_str().to_string(),
+    );
     cfg_meta.insert("bitrate_bps".to_string(), s.bus.bitrate_bps.to_string());
     cfg_meta.insert("fd".to_string(), s.bus.fd.to_string());
     cfg_meta.insert(
@@ -724,6 +737,7 @@ async fn run_inner(
         scenario: s.name.clone(),
         bus: bus_desc_full.clone(),
         side: opts.side.as_str().to_string(),
+        plant_clock: s.timing.plant_clock.as_str().to_string(),
         timing_source: match &opts.bus {
             BusChoice::Sim if virtual_time => {
                 "virtual time (simulated bus): timing figures are not physical".into()

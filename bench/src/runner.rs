@@ -903,6 +903,30 @@ impl BusNode for Box<dyn Emulator> {
     }
 }
 
+/// An emulator on the SYNC-clocked plant clock (`[timing] plant_clock = "sync"`):
+/// its events are put back on the bus clock, its counters gain
+/// `plant_clock_syncs` and `plant_clock_releases`.
+pub type SyncClockedEmulator = plant_emulators::sync_clock::SyncClocked<Box<dyn Emulator>>;
+
+impl EmulatorEvents for SyncClockedEmulator {
+    fn drain_events(&mut self, push: &mut dyn FnMut(u64, EventKind, u32, f64)) {
+        let shift = self.bus_minus_plant_ns();
+        self.inner_mut()
+            .drain_events(&mut |t_ns, kind, code, value| {
+                push((t_ns as i128 + shift).max(0) as u64, kind, code, value)
+            });
+    }
+}
+
+impl Emulator for SyncClockedEmulator {
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        let mut v = self.inner().counters();
+        v.push(("plant_clock_syncs", self.syncs()));
+        v.push(("plant_clock_releases", self.releases()));
+        v
+    }
+}
+
 impl EmulatorEvents for Box<dyn Emulator> {
     fn drain_events(&mut self, push: &mut dyn FnMut(u64, EventKind, u32, f64)) {
         (**self).drain_events(push)

@@ -173,6 +173,54 @@ pub struct TimingDecl {
     /// SCHED_FIFO priority of the controller thread, where permitted.
     #[serde(default = "default_rt_priority")]
     pub rt_priority: i32,
+    /// How the emulators' physics keeps time: `"wall"` (default: the bus
+    /// clock) or `"sync"` (exactly one cycle per SYNC received, whatever its
+    /// arrival time: timing is then not under test, the bus path and the
+    /// frames are; `bench run/identify --plant-clock` overrides;
+    /// docs/plant-clock.md).
+    #[serde(default)]
+    pub plant_clock: PlantClockDecl,
+    /// `plant_clock = "sync"`: bus time without any SYNC, ms, after which the
+    /// plant clock follows the bus clock again, so that the emulators' own
+    /// time backstop trips their watchdogs (default 1000).
+    #[serde(default = "default_plant_sync_timeout_ms")]
+    pub plant_sync_timeout_ms: u64,
+}
+
+fn default_plant_sync_timeout_ms() -> u64 {
+    1000
+}
+
+/// `[timing] plant_clock`: `"wall"` or `"sync"` (`plant_emulators::sync_clock`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantClockDecl {
+    /// The bus clock.
+    #[default]
+    Wall,
+    /// One controller period per SYNC.
+    Sync,
+}
+
+impl PlantClockDecl {
+    /// `"wall"` or `"sync"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlantClockDecl::Wall => "wall",
+            PlantClockDecl::Sync => "sync",
+        }
+    }
+}
+
+impl std::str::FromStr for PlantClockDecl {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "wall" => Ok(PlantClockDecl::Wall),
+            "sync" => Ok(PlantClockDecl::Sync),
+            other => Err(format!("plant clock '{other}': use wall or sync")),
+        }
+    }
 }
 
 fn default_rt_priority() -> i32 {
@@ -353,6 +401,15 @@ pub fn parse(text: &str, file: &str) -> Result<LoadedScenario, ScenarioError> {
             format!(
                 "{} µs does not fit inside the {period_us:.0} µs cycle",
                 scenario.timing.sensor_deadline_us
+            ),
+        ));
+    }
+    if (scenario.timing.plant_sync_timeout_ms as f64) * 1e3 < 2.0 * period_us {
+        return Err(invalid(
+            "timing.plant_sync_timeout_ms",
+            format!(
+                "{} ms is shorter than two {period_us:.0} µs cycles",
+                scenario.timing.plant_sync_timeout_ms
             ),
         ));
     }

@@ -115,6 +115,9 @@ pub struct Summary {
     pub emulator: BTreeMap<String, u64>,
     /// Where the timing figures come from: "virtual time", "host", or "kernel CAN".
     pub timing_source: String,
+    /// The emulators' plant clock (`timing.plant_clock`): `wall` (the bus
+    /// clock) or `sync` (one cycle per SYNC: timing not under test).
+    pub plant_clock: String,
     /// The run's output files.
     pub files: BTreeMap<String, String>,
     /// Why the run ended: `completed` (all cycles), `signal` (SIGINT/SIGTERM:

@@ -18,6 +18,9 @@
 //! - [`robot`]: the car-like robot (kinematics (83)), its drive and steering
 //!   motors and pose sensor.
 //!
+//! - [`sync_clock`]: the SYNC-clocked ("lockstep") plant clock, one period
+//!   of physics per SYNC (`[timing] plant_clock = "sync"`).
+//!
 //! Emulators use the drivers' protocol and transports; they never see a
 //! controller or the bench.
 pub mod accelerometer;
@@ -28,6 +31,7 @@ pub mod missile;
 pub mod mivida;
 pub mod params;
 pub mod robot;
+pub mod sync_clock;
 
 pub use accelerometer::{AccelParams, AccelSample, Accelerometer};
 pub use fin_rig::{

@@ -154,6 +154,7 @@ pub fn run_point(plan: &Plan, out: &Path, index: usize) -> Result<PointRecord, S
         faults: setup.run.faults.clone(),
         seed: None,
         stop_on_alarm: None,
+        plant_clock: None,
     };
     let lpv = plan.scenario.scenario.controller.kind == "mivida_lpv"
         || setup.run.controller.is_some()
