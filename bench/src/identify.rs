@@ -158,6 +158,9 @@ pub struct ExperimentSummary {
     /// (`plant_clock = "sync"`; 0 otherwise): with none, no frame lost and
     /// none late, the experiment is the one the simulated bus runs.
     pub plant_clock_releases: u64,
+    /// Cycles whose sensor frames were not all in by the end of the receive
+    /// window (the controller side used a previous value).
+    pub stale_cycles: u64,
 }
 
 /// DIR/summary.json of `bench identify` (`hilbench.identify/1`).
@@ -837,6 +840,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
                 .get("plant_clock_releases")
                 .copied()
                 .unwrap_or(0),
+            stale_cycles: samples.iter().filter(|s| !s.fresh).count() as u64,
         });
         plant_clock = summary.plant_clock.clone();
         data.entry(frf_name.clone()).or_default().push(exp);

@@ -577,7 +577,15 @@ async fn run_inner(
                 controller,
                 reference,
                 period_ns,
-                window_ns: s.timing.sensor_deadline_us * 1000,
+                // Lockstep (`plant_clock = "sync"`): the cycle waits for the
+                // plant's answer to its SYNC, up to the clock's release time;
+                // a cycle that overruns is counted missed, its data stay exact.
+                window_ns: match s.timing.plant_clock {
+                    crate::scenario::PlantClockDecl::Wall => s.timing.sensor_deadline_us * 1000,
+                    crate::scenario::PlantClockDecl::Sync => {
+                        s.timing.plant_sync_timeout_ms.saturating_mul(1_000_000)
+                    }
+                },
                 cycles,
                 sensor_timeout_cycles: s.timing.sensor_timeout_cycles,
                 stop_on_alarm: s.timing.stop_on_alarm,
