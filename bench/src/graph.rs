@@ -492,7 +492,11 @@ pub fn emulator(sc: &LoadedScenario) -> Result<Option<Box<dyn Emulator>>, BenchE
                 )));
             }
             let period_ns = (1e9 / sc.scenario.cycle_hz).round() as u64;
-            let timeout_ns = sc.scenario.timing.plant_sync_timeout_ms.saturating_mul(1_000_000);
+            let timeout_ns = sc
+                .scenario
+                .timing
+                .plant_sync_timeout_ms
+                .saturating_mul(1_000_000);
             Ok(node.map(|n| {
                 Box::new(crate::runner::SyncClockedEmulator::new(
                     n, period_ns, timeout_ns,

@@ -208,11 +208,14 @@ mod tests {
         let mut out = Outbox::new();
         n.advance_to(5_000, &mut out); // start: plant clock stands here
         n.advance_to(3_000_000, &mut out); // no SYNC yet: still at rest
-        // SYNCs late, early, bunched: plant times 5 µs + k ms.
+                                           // SYNCs late, early, bunched: plant times 5 µs + k ms.
         let arrivals = [7_000_000u64, 8_900_000, 8_950_000, 12_000_000];
         for (k, &t) in arrivals.iter().enumerate() {
             n.on_frame(&rx(0x080, t), &mut out);
-            assert_eq!(n.inner().frames.last(), Some(&(0x080, 5_000 + k as u64 * 1_000_000)));
+            assert_eq!(
+                n.inner().frames.last(),
+                Some(&(0x080, 5_000 + k as u64 * 1_000_000))
+            );
         }
         // A command 300 µs after the last SYNC: 300 µs into its period …
         n.on_frame(&rx(0x221, 12_300_000), &mut out);

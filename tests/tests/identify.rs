@@ -618,3 +618,114 @@ fn mivida_accel_calibration_recovers_bias_and_scale_and_the_driver_applies_it() 
         common::text(&o)
     );
 }
+
+/// The same short identification three ways: the simulated bus in virtual
+/// time on the default wall plant clock, the same with `--plant-clock sync`,
+/// and the UDP host bus (real time, controller and emulator threads talking
+/// through multicast) with `--plant-clock sync`. The lockstep clock advances
+/// the emulator's physics by exactly one period per SYNC and the cycle waits
+/// for the plant's answer, so whatever the host's scheduling did to the UDP
+/// run, its FRF is the simulated bus's — to 1e-12 relative (in practice
+/// bit for bit) — when no frame was lost, no cycle went stale and the clock
+/// was never released; otherwise the comparison is skipped, naming them.
+#[test]
+fn udp_bus_in_sync_plant_clock_gives_the_simulated_bus_frf() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let out_s = out.to_string_lossy().to_string();
+        let mut args = vec![
+            "identify",
+            "mivida",
+            "--quiet",
+            "--amplitude",
+            "2.5",
+            "--periods",
+            "2",
+            "--transient",
+            "1",
+            "--out",
+            &out_s,
+        ];
+        args.extend_from_slice(extra);
+        let o = common::bench(&args);
+        assert!(
+            matches!(o.status.code(), Some(0 | 1)),
+            "{name}: {}",
+            common::text(&o)
+        );
+        let s = common::summary(&out);
+        (out, s)
+    };
+    let (sim_dir, sim) = run("sim", &["--sim-time"]);
+    let (sync_dir, sync) = run("sim-sync", &["--sim-time", "--plant-clock", "sync"]);
+    let (g, p) = common::unique_udp(11);
+    let bus = format!("udp:{g}:{p}");
+    let (udp_dir, udp) = run("udp-sync", &["--bus", &bus, "--plant-clock", "sync"]);
+    assert_eq!(sim["plant_clock"], "wall");
+    assert_eq!(sync["plant_clock"], "sync");
+    assert_eq!(udp["plant_clock"], "sync");
+    assert!(
+        udp["bus"].as_str().is_some_and(|b| b.starts_with("udp")),
+        "{}",
+        udp["bus"]
+    );
+    // The experiment record says which clock ran.
+    let exp = udp["experiments"][0]["dir"]
+        .as_str()
+        .expect("experiment dir");
+    let run_summary = common::summary(std::path::Path::new(exp));
+    assert_eq!(run_summary["plant_clock"], "sync");
+    assert!(run_summary["emulator"]["plant_clock_syncs"].as_u64() >= Some(3000));
+    let compare = |a_dir: &std::path::Path, b_dir: &std::path::Path, what: &str| {
+        for file in ["frf.json", "p1.json"] {
+            // P1 is refused at two periods (poor coherence): then by both.
+            assert_eq!(
+                a_dir.join(file).exists(),
+                b_dir.join(file).exists(),
+                "{what}: {file}"
+            );
+            if !a_dir.join(file).exists() {
+                continue;
+            }
+            let a = calibration::frf_file::load(&a_dir.join(file)).expect("sim FRF");
+            let b = calibration::frf_file::load(&b_dir.join(file)).expect("other FRF");
+            assert_eq!(a.frequencies_hz, b.frequencies_hz);
+            let mut worst = 0.0f64;
+            for (x, y) in a.response.iter().zip(&b.response) {
+                worst = worst.max((x - y).norm() / x.norm().max(1e-300));
+            }
+            eprintln!(
+                "{what} {file}: largest relative difference from the simulated bus {worst:.3e}"
+            );
+            assert!(worst <= 1e-12, "{what} {file}: {worst:e}");
+        }
+    };
+    // Sync clock on the simulated bus: the default clock's FRF exactly
+    // (in virtual time the SYNCs arrive exactly periodically).
+    compare(&sim_dir, &sync_dir, "sim, sync clock");
+    let mut disturbed = Vec::new();
+    for e in udp["experiments"].as_array().expect("experiments") {
+        for key in ["frames_lost", "stale_cycles", "plant_clock_releases"] {
+            let n = e[key].as_u64().expect("counter");
+            if n > 0 {
+                disturbed.push(format!("{}: {key} = {n}", e["excited"]));
+            }
+        }
+    }
+    let missed: u64 = udp["experiments"]
+        .as_array()
+        .expect("experiments")
+        .iter()
+        .map(|e| e["missed_cycles"].as_u64().unwrap_or(0))
+        .sum();
+    if disturbed.is_empty() {
+        eprintln!("udp, sync clock: {missed} missed cycles over the experiments, no frame lost");
+        compare(&sim_dir, &udp_dir, "udp, sync clock");
+    } else {
+        eprintln!(
+            "SKIPPED the UDP comparison: the run was disturbed ({}); {missed} missed cycles",
+            disturbed.join(", ")
+        );
+    }
+}
