@@ -237,15 +237,17 @@ mod tests {
         n.on_frame(&rx(0x080, 1_000_000), &mut out); // plant 1 ms
         n.advance_to(40_000_000, &mut out);
         assert_eq!(n.plant_ns(), 1_000_000 + 999_999);
-        n.advance_to(51_000_000, &mut out); // 50 ms of silence: released
+        n.advance_to(51_000_000, &mut out); // 50 ms of silence: not yet
+        assert_eq!(n.releases(), 0);
+        n.advance_to(52_000_000, &mut out); // 51 ms: released, 1 ms on
         assert_eq!(n.releases(), 1);
-        assert_eq!(n.plant_ns(), 1_000_000 + 999_999);
+        assert_eq!(n.plant_ns(), 1_000_000 + 999_999 + 1_000_000);
         n.advance_to(61_000_000, &mut out); // follows the bus clock
         assert_eq!(n.plant_ns(), 1_000_000 + 999_999 + 10_000_000);
         n.on_frame(&rx(0x080, 62_000_000), &mut out); // relocked, from where it stood
-        assert_eq!(n.plant_ns(), 1_000_000 + 999_999 + 11_000_000);
+        assert_eq!(n.plant_ns(), 1_000_000 + 999_999 + 10_000_000);
         n.on_frame(&rx(0x080, 62_500_000), &mut out);
-        assert_eq!(n.plant_ns(), 1_000_000 + 999_999 + 12_000_000);
+        assert_eq!(n.plant_ns(), 1_000_000 + 999_999 + 11_000_000);
         assert_eq!(n.releases(), 1);
     }
 
