@@ -126,8 +126,11 @@ printf 'D=%s\nSCENARIOS="%s"\n' "$D" "$SCENARIOS" > "$SHARE/guest.env"
 # The host's start-up caches (the autopilot's LMI solution, see the reference runs).
 printf 'export TMPDIR="$SHARE/cache"\n' >> "$SHARE/guest.env"
 if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
-    # In the guest: wall-clock time on the kernel's vcan (no --sim-time).
-    printf 'IDENTIFY=mivida\nIDENTIFY_ARGS="%s"\n' "${IDENTIFY_ARGS/--sim-time /}" >> "$SHARE/guest.env"
+    # In the guest: real time on the kernel's vcan (no --sim-time), on the
+    # SYNC-clocked plant clock (docs/plant-clock.md): the emulator's physics
+    # advances one cycle per SYNC, so TCG's late cycles do not change the
+    # data and check_vcan_identify.py gates the FRF against the reference.
+    printf 'IDENTIFY=mivida\nIDENTIFY_ARGS="%s --plant-clock sync"\n' "${IDENTIFY_ARGS/--sim-time /}" >> "$SHARE/guest.env"
 fi
 if [ "$MODE" = auto ]; then
     if python3 -c 'import socket; socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)' 2>/dev/null; then
