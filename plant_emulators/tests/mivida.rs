@@ -366,3 +366,57 @@ fn frames_round_trip_and_the_watchdog_zeroes_the_currents() {
     assert_eq!(plat.stats().rig.watchdog_trips, 1);
     assert!(drv.status()[0].safe_state);
 }
+
+/// On the SYNC-clocked plant clock (`SyncClocked`, timing.plant_clock = "sync"):
+/// SYNCs and commands 5 ms apart on the bus clock (a controller five periods
+/// late every cycle) still give one period of physics per SYNC and no trip;
+/// when SYNC and commands stop altogether, the clock is released after the
+/// timeout and the platform's own wall-clock backstop zeroes the currents.
+#[test]
+fn sync_clock_late_cycles_do_not_trip_and_silence_still_trips_the_backstop() {
+    use plant_emulators::sync_clock::SyncClocked;
+    let p = params();
+    let plat = MividaPlatform::new(MividaConfig {
+        params: p.clone(),
+        emulate_pmas: true,
+        emulate_accel: true,
+        emulate_shaker: false,
+        cycle_s: 1e-3,
+        seed: 3,
+    })
+    .unwrap();
+    let mut node = SyncClocked::new(plat, 1_000_000, 100_000_000);
+    let mut drv = MividaPmaDriver::new(
+        "pmas",
+        &MividaPmaConfig {
+            pmas: p.pma_geometry(),
+            status_period_cycles: 10,
+        },
+    )
+    .unwrap();
+    let sync = CanFrame::new(Sync::ID, &[0]).unwrap();
+    let mut out = Outbox::new();
+    let step_steps = (1e-3 / p.step_s).round() as u64;
+    for k in 0..30u64 {
+        let t = k * 5_000_000; // five periods apart on the bus clock
+        node.advance_to(t, &mut out);
+        node.on_frame(&frame_rx(sync, t + 65_000), &mut out);
+        out.clear();
+        assert_eq!(node.inner().physics().steps(), k * step_steps, "SYNC {k}");
+        drv.encode_commands(&[0.5, 0.0, 0.0, 1.0], &mut out);
+        for f in out.frames().to_vec() {
+            node.on_frame(&frame_rx(f, t + 3_000_000), &mut out);
+        }
+        out.clear();
+    }
+    assert!(!node.inner().watchdog_tripped());
+    assert_eq!(node.releases(), 0);
+    // Silence: nothing for 200 ms of bus time, in 1 ms steps.
+    let t_end = 29 * 5_000_000 + 65_000;
+    for ms in 1..=200u64 {
+        node.advance_to(t_end + ms * 1_000_000, &mut out);
+    }
+    assert_eq!(node.releases(), 1);
+    assert!(node.inner().watchdog_tripped());
+    assert!(node.inner().physics().currents_a().iter().all(|&i| i == 0.0));
+}
