@@ -536,6 +536,28 @@ mod tests {
     }
 
     #[test]
+    fn plant_clock_defaults_to_wall_parses_sync_and_refuses_a_short_timeout() {
+        let sc = parse(EMBEDDED[0].1, "x.toml").unwrap();
+        assert_eq!(sc.scenario.timing.plant_clock, PlantClockDecl::Wall);
+        let sync = EMBEDDED[0].1.replace(
+            "sensor_deadline_us = 600",
+            "sensor_deadline_us = 600\nplant_clock = \"sync\"",
+        );
+        let sc = parse(&sync, "x.toml").unwrap();
+        assert_eq!(sc.scenario.timing.plant_clock, PlantClockDecl::Sync);
+        assert_eq!(sc.scenario.timing.plant_sync_timeout_ms, 1000);
+        let short = sync.replace(
+            "plant_clock = \"sync\"",
+            "plant_clock = \"sync\"\nplant_sync_timeout_ms = 1",
+        );
+        let e = parse(&short, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("timing.plant_sync_timeout_ms"), "{e}");
+        let bad = sync.replace("\"sync\"", "\"lockstep\"");
+        let e = parse(&bad, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("lockstep"), "{e}");
+    }
+
+    #[test]
     fn deadline_outside_cycle_rejected() {
         let text = EMBEDDED[0]
             .1

@@ -418,5 +418,10 @@ fn sync_clock_late_cycles_do_not_trip_and_silence_still_trips_the_backstop() {
     }
     assert_eq!(node.releases(), 1);
     assert!(node.inner().watchdog_tripped());
-    assert!(node.inner().physics().currents_a().iter().all(|&i| i == 0.0));
+    assert!(node
+        .inner()
+        .physics()
+        .currents_a()
+        .iter()
+        .all(|&i| i == 0.0));
 }
