@@ -125,6 +125,8 @@ pub struct FaultOptions {
     pub seed: Option<u64>,
     /// Override the scenario's `timing.stop_on_alarm` (`bench faults` sets it).
     pub stop_on_alarm: Option<bool>,
+    /// Override the scenario's `timing.plant_clock` (`--plant-clock`).
+    pub plant_clock: Option<crate::scenario::PlantClockDecl>,
 }
 
 /// The fault layer on one port: on the simulated bus it hands babble and bus-off
@@ -260,6 +262,9 @@ async fn run_inner(
     }
     if let Some(stop) = fo.stop_on_alarm {
         sc.scenario.timing.stop_on_alarm = stop;
+    }
+    if let Some(clock) = fo.plant_clock {
+        sc.scenario.timing.plant_clock = clock;
     }
     let fault_specs: Vec<drivers::fault::FaultSpec> = sc
         .scenario
@@ -419,6 +424,10 @@ async fn run_inner(
     run_meta.insert("scenario_origin".to_string(), sc.origin.clone());
     run_meta.insert("bus".to_string(), bus_desc_full.clone());
     run_meta.insert("side".to_string(), opts.side.as_str().to_string());
+    run_meta.insert(
+        "plant_clock".to_string(),
+        s.timing.plant_clock.as_str().to_string(),
+    );
     run_meta.insert("duration_s".to_string(), duration_s.to_string());
     run_meta.insert("cycle_hz".to_string(), s.cycle_hz.to_string());
     run_meta.insert("git_rev".to_string(), git_rev());
@@ -430,6 +439,10 @@ async fn run_inner(
     );
     let mut cfg_meta = BTreeMap::new();
     cfg_meta.insert("seed".to_string(), s.seed.to_string());
+    cfg_meta.insert(
+        "plant_clock".to_string(),
+        s.timing.plant_clock.as_str().to_string(),
+    );
     cfg_meta.insert("bitrate_bps".to_string(), s.bus.bitrate_bps.to_string());
     cfg_meta.insert("fd".to_string(), s.bus.fd.to_string());
     cfg_meta.insert(
@@ -564,7 +577,15 @@ async fn run_inner(
                 controller,
                 reference,
                 period_ns,
-                window_ns: s.timing.sensor_deadline_us * 1000,
+                // Lockstep (`plant_clock = "sync"`): the cycle waits for the
+                // plant's answer to its SYNC, up to the clock's release time;
+                // a cycle that overruns is counted missed, its data stay exact.
+                window_ns: match s.timing.plant_clock {
+                    crate::scenario::PlantClockDecl::Wall => s.timing.sensor_deadline_us * 1000,
+                    crate::scenario::PlantClockDecl::Sync => {
+                        s.timing.plant_sync_timeout_ms.saturating_mul(1_000_000)
+                    }
+                },
                 cycles,
                 sensor_timeout_cycles: s.timing.sensor_timeout_cycles,
                 stop_on_alarm: s.timing.stop_on_alarm,
@@ -724,6 +745,7 @@ async fn run_inner(
         scenario: s.name.clone(),
         bus: bus_desc_full.clone(),
         side: opts.side.as_str().to_string(),
+        plant_clock: s.timing.plant_clock.as_str().to_string(),
         timing_source: match &opts.bus {
             BusChoice::Sim if virtual_time => {
                 "virtual time (simulated bus): timing figures are not physical".into()

@@ -173,6 +173,54 @@ pub struct TimingDecl {
     /// SCHED_FIFO priority of the controller thread, where permitted.
     #[serde(default = "default_rt_priority")]
     pub rt_priority: i32,
+    /// How the emulators' physics keeps time: `"wall"` (default: the bus
+    /// clock) or `"sync"` (exactly one cycle per SYNC received, whatever its
+    /// arrival time: timing is then not under test, the bus path and the
+    /// frames are; `bench run/identify --plant-clock` overrides;
+    /// docs/plant-clock.md).
+    #[serde(default)]
+    pub plant_clock: PlantClockDecl,
+    /// `plant_clock = "sync"`: bus time without any SYNC, ms, after which the
+    /// plant clock follows the bus clock again, so that the emulators' own
+    /// time backstop trips their watchdogs (default 1000).
+    #[serde(default = "default_plant_sync_timeout_ms")]
+    pub plant_sync_timeout_ms: u64,
+}
+
+fn default_plant_sync_timeout_ms() -> u64 {
+    1000
+}
+
+/// `[timing] plant_clock`: `"wall"` or `"sync"` (`plant_emulators::sync_clock`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantClockDecl {
+    /// The bus clock.
+    #[default]
+    Wall,
+    /// One controller period per SYNC.
+    Sync,
+}
+
+impl PlantClockDecl {
+    /// `"wall"` or `"sync"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlantClockDecl::Wall => "wall",
+            PlantClockDecl::Sync => "sync",
+        }
+    }
+}
+
+impl std::str::FromStr for PlantClockDecl {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "wall" => Ok(PlantClockDecl::Wall),
+            "sync" => Ok(PlantClockDecl::Sync),
+            other => Err(format!("plant clock '{other}': use wall or sync")),
+        }
+    }
 }
 
 fn default_rt_priority() -> i32 {
@@ -356,6 +404,15 @@ pub fn parse(text: &str, file: &str) -> Result<LoadedScenario, ScenarioError> {
             ),
         ));
     }
+    if (scenario.timing.plant_sync_timeout_ms as f64) * 1e3 < 2.0 * period_us {
+        return Err(invalid(
+            "timing.plant_sync_timeout_ms",
+            format!(
+                "{} ms is shorter than two {period_us:.0} µs cycles",
+                scenario.timing.plant_sync_timeout_ms
+            ),
+        ));
+    }
     if scenario.bus.bitrate_bps < 10_000 || scenario.bus.bitrate_bps > 1_000_000 {
         return Err(invalid(
             "bus.bitrate_bps",
@@ -476,6 +533,28 @@ mod tests {
             .replace("cycle_hz = 1000.0", "cycle_hz = 1000.0\ncycle_hzz = 3");
         let e = parse(&text, "x.toml").unwrap_err().to_string();
         assert!(e.contains("cycle_hzz"), "{e}");
+    }
+
+    #[test]
+    fn plant_clock_defaults_to_wall_parses_sync_and_refuses_a_short_timeout() {
+        let sc = parse(EMBEDDED[0].1, "x.toml").unwrap();
+        assert_eq!(sc.scenario.timing.plant_clock, PlantClockDecl::Wall);
+        let sync = EMBEDDED[0].1.replace(
+            "sensor_deadline_us = 600",
+            "sensor_deadline_us = 600\nplant_clock = \"sync\"",
+        );
+        let sc = parse(&sync, "x.toml").unwrap();
+        assert_eq!(sc.scenario.timing.plant_clock, PlantClockDecl::Sync);
+        assert_eq!(sc.scenario.timing.plant_sync_timeout_ms, 1000);
+        let short = sync.replace(
+            "plant_clock = \"sync\"",
+            "plant_clock = \"sync\"\nplant_sync_timeout_ms = 1",
+        );
+        let e = parse(&short, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("timing.plant_sync_timeout_ms"), "{e}");
+        let bad = sync.replace("\"sync\"", "\"lockstep\"");
+        let e = parse(&bad, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("lockstep"), "{e}");
     }
 
     #[test]
