@@ -1,13 +1,14 @@
 //! One Algorithm-1 iteration (K_c = 0, rate-bounded) of the MIVIDA LPV
 //! design on an FRF file, for scripts/bench-lpv-design.py: writes the exact
 //! scaled data it solved on (JSON) and prints η and the times.
-//! `cargo run --release -p bench --example lpv_alg1_once -- FRF.json ORDER N_BASE OUT.json`
+//! `cargo run --release -p bench --example lpv_alg1_once -- FRF.json ORDER N_BASE OUT.json [lifted|direct] [qdldl|faer]`
+//! (defaults: lifted, qdldl).
 
 use bench::design::mivida::load_data;
 use controllers::lpv::alg1::build_sdp;
 use controllers::lpv::grid::{design_grid, GridConfig};
 use controllers::lpv::poly::Layout;
-use controllers::lpv::sdp::SolveOptions;
+use controllers::lpv::sdp::{KktSolver, SolveOptions};
 use controllers::lpv::{Alg1Config, Channel, Controller, Notch};
 use serde_json::json;
 use std::time::Instant;
@@ -15,9 +16,19 @@ use std::time::Instant;
 fn main() -> anyhow::Result<()> {
     let a: Vec<String> = std::env::args().collect();
     anyhow::ensure!(
-        a.len() == 5,
-        "usage: lpv_alg1_once FRF.json ORDER N_BASE OUT.json"
+        (5..=7).contains(&a.len()),
+        "usage: lpv_alg1_once FRF.json ORDER N_BASE OUT.json [lifted|direct] [qdldl|faer]"
     );
+    let lifted = match a.get(5).map(String::as_str) {
+        None | Some("lifted") => true,
+        Some("direct") => false,
+        Some(o) => anyhow::bail!("formulation {o}: expected lifted or direct"),
+    };
+    let kkt = match a.get(6).map(String::as_str) {
+        None | Some("qdldl") => KktSolver::Qdldl,
+        Some("faer") => KktSolver::Faer,
+        Some(o) => anyhow::bail!("KKT solver {o}: expected qdldl or faer"),
+    };
     let order: usize = a[2].parse()?;
     let n_base: usize = a[3].parse()?;
     let (data, _) = load_data(std::path::Path::new(&a[1]), true)?;
@@ -50,6 +61,8 @@ fn main() -> anyhow::Result<()> {
         violation_tol: 1e-3,
         solve: SolveOptions {
             chordal: false,
+            lifted,
+            kkt,
             ..SolveOptions::default()
         },
     };
@@ -58,7 +71,7 @@ fn main() -> anyhow::Result<()> {
     let t0 = Instant::now();
     let sdp = build_sdp(&l, &notch, &pts, &Controller::zero(3, order), &cfg);
     let build_s = t0.elapsed().as_secs_f64();
-    let mut q = vec![0.0; l.len()];
+    let mut q = vec![0.0; sdp.nvar()];
     q[Layout::T] = 1.0;
     let sol = sdp.solve(&q, cfg.solve)?;
     let total_s = t0.elapsed().as_secs_f64();
@@ -78,7 +91,8 @@ fn main() -> anyhow::Result<()> {
         "freqs_hz": f, "p2": pts.iter().map(|p| cm(&p.p2)).collect::<Vec<_>>(),
         "p1": pts.iter().map(|p| cm(&p.p1)).collect::<Vec<_>>(),
         "rust": {"eta_hz": eta, "t": sol.x[Layout::T], "status": sol.status, "iterations": sol.iterations,
-                  "build_s": build_s, "solve_s": sol.solve_s, "total_s": total_s, "rows": sdp.rows(), "nnz": sdp.nnz()},
+                  "build_s": build_s, "solve_s": sol.solve_s, "total_s": total_s, "rows": sdp.rows(), "nnz": sdp.nnz(),
+                  "variables": sdp.nvar(), "lifted": lifted, "kkt": kkt.name()},
     });
     std::fs::write(&a[4], serde_json::to_string(&out)?)?;
     println!("{}", serde_json::to_string_pretty(&out["rust"])?);

@@ -10,7 +10,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use controllers::lpv::sdp::SolveOptions;
+use controllers::lpv::sdp::{KktSolver, SolveOptions};
 use controllers::lpv::{
     self, algorithm1, algorithm2, certify, grid, Alg1Config, Alg1Result, Alg2Config, Certificate,
     CertifyConfig, Channel, Controller, DesignData, DiscreteStateSpace, Multiplier, Notch,
@@ -85,8 +85,24 @@ pub struct MividaDesignConfig {
     pub alg2_eta_max_hz: f64,
     /// clarabel's chordal decomposition.
     pub chordal: bool,
+    /// Algorithm 1's SDP lifted (per-frequency local X(e^{jω}), Y(e^{jω})
+    /// tied to the coefficients by sparse equalities; default) or direct.
+    #[serde(default = "default_lifted")]
+    pub lifted: bool,
+    /// clarabel's KKT solver: "qdldl" (default) or "faer" (needs the
+    /// `faer` feature of `controllers`/`bench`).
+    #[serde(default = "default_kkt")]
+    pub kkt_solver: String,
     /// Output saturation per channel, N.
     pub force_limit_n: f64,
+}
+
+fn default_lifted() -> bool {
+    true
+}
+
+fn default_kkt() -> String {
+    "qdldl".into()
 }
 
 fn cfg_err(origin: &str, field: &str, msg: String) -> BenchError {
@@ -155,6 +171,24 @@ impl MividaDesignConfig {
                 "max_iter ≥ 1, fine_factor ≥ 2, frozen_count ≥ 2".into(),
             ));
         }
+        match c.kkt_solver.as_str() {
+            "qdldl" => {}
+            "faer" if KktSolver::FAER_BUILT => {}
+            "faer" => {
+                return Err(cfg_err(
+                    origin,
+                    "kkt_solver",
+                    "\"faer\" needs bench built with --features faer".into(),
+                ))
+            }
+            o => {
+                return Err(cfg_err(
+                    origin,
+                    "kkt_solver",
+                    format!("{o:?}: expected \"qdldl\" or \"faer\""),
+                ))
+            }
+        }
         if c.cert_hi_hz <= c.cert_lo_hz {
             return Err(cfg_err(
                 origin,
@@ -192,6 +226,12 @@ impl MividaDesignConfig {
     fn solve(&self) -> SolveOptions {
         SolveOptions {
             chordal: self.chordal,
+            lifted: self.lifted,
+            kkt: if self.kkt_solver == "faer" {
+                KktSolver::Faer
+            } else {
+                KktSolver::Qdldl
+            },
             ..SolveOptions::default()
         }
     }
@@ -594,6 +634,7 @@ pub fn run(
         "schema": "hilbench.mivida_design.v1",
         "frf": frf_path.display().to_string(),
         "order": cfg.order,
+        "sdp": {"lifted": cfg.lifted, "kkt_solver": cfg.kkt_solver, "chordal": cfg.chordal},
         "metrics": {
             "eta_norate": norate.eta_hz,
             "eta_alg1": alg1.eta_hz,

@@ -12,6 +12,7 @@ use super::closed_loop::DiscreteStateSpace;
 use super::grid::{design_grid, refine, GridConfig};
 use super::lmis::{
     performance_lmi, performance_violation, stability_lmi, stability_violation, Channel,
+    LocalLayout, Param,
 };
 use super::poly::Layout;
 use super::sdp::{Sdp, SolveOptions};
@@ -91,6 +92,12 @@ pub struct Alg1Result {
 }
 
 /// Build one SDP of Algorithm 1 on `pts` around `kc` (scaled units).
+/// Variables `[t, X₀ … Xₙ, Y₁ … Yₙ]` ([`Layout`]), then, when
+/// `cfg.solve.lifted`, 4m² local reals per frequency ([`LocalLayout`]):
+/// each frequency's cones see only its own X(e^{jω}), Y(e^{jω}) and t, and
+/// 4m² sparse equality rows (n + 2 nonzeros each) tie them to the
+/// coefficients, so the KKT factorisation eliminates each frequency locally
+/// and only the coefficients' (18n + 10)² block is dense.
 pub fn build_sdp(
     l: &Layout,
     notch: &Notch,
@@ -98,12 +105,28 @@ pub fn build_sdp(
     kc: &Controller,
     cfg: &Alg1Config,
 ) -> Sdp {
-    let mut sdp = Sdp::new(l.len());
-    for fp in pts {
-        let s = stability_lmi(l, notch, fp, kc, cfg.channel);
+    let nloc = 4 * l.m * l.m;
+    let nvar = if cfg.solve.lifted {
+        l.len() + nloc * pts.len()
+    } else {
+        l.len()
+    };
+    let mut sdp = Sdp::new(nvar);
+    for (k, fp) in pts.iter().enumerate() {
+        let param = if cfg.solve.lifted {
+            let ll = LocalLayout {
+                base: l.len() + k * nloc,
+                m: l.m,
+            };
+            sdp.add_eqs(&ll.ties(l, fp.omega));
+            Param::Local { base: ll.base }
+        } else {
+            Param::Coefficients
+        };
+        let s = stability_lmi(l, notch, fp, kc, cfg.channel, param);
         sdp.add_herm_lmi(&s.f0, &s.fj);
         if cfg.w > 0.0 {
-            if let Some(p) = performance_lmi(l, notch, fp, kc, cfg.w) {
+            if let Some(p) = performance_lmi(l, notch, fp, kc, cfg.w, param) {
                 sdp.add_herm_lmi(&p.f0, &p.fj);
             }
         }
@@ -205,7 +228,7 @@ pub fn algorithm1(
             let pts = data.points(&g);
             let sdp = build_sdp(&l, notch, &pts, &kc, cfg);
             sdp_size = (sdp.rows(), sdp.nnz());
-            let mut q = vec![0.0; l.len()];
+            let mut q = vec![0.0; sdp.nvar()];
             q[Layout::T] = 1.0;
             let sol = match sdp.solve(&q, cfg.solve) {
                 Ok(s) => s,
@@ -289,4 +312,92 @@ pub fn algorithm1(
         stop_reason,
         sdp_size,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lpv::grid::GridConfig;
+    use crate::lpv::{CMat, C64};
+
+    /// A 3×3 stand-in plant: a fixed real mixing of three lightly damped
+    /// second-order sections with one sample of delay.
+    fn plant(f_hz: f64, ts_s: f64) -> CMat {
+        let z1 = C64::from_polar(1.0, -2.0 * std::f64::consts::PI * f_hz * ts_s);
+        let modes = [(9.5, 0.97), (25.4, 0.95), (41.0, 0.96)];
+        let mix = DMatrix::from_row_slice(3, 3, &[1.0, 0.3, -0.2, 0.1, 0.8, 0.25, -0.15, 0.2, 1.1]);
+        let mut d = CMat::zeros(3, 3);
+        for (i, (fm, r)) in modes.iter().enumerate() {
+            let c = 2.0 * r * (2.0 * std::f64::consts::PI * fm * ts_s).cos();
+            d[(i, i)] = z1 * 0.05 / (C64::new(1.0, 0.0) - z1 * c + z1 * z1 * (r * r));
+        }
+        mix.map(|v| C64::new(v, 0.0)) * d
+    }
+
+    #[test]
+    fn lifted_and_direct_sdps_agree() {
+        let ts = 1e-3;
+        let freqs: Vec<f64> = (1..480).map(|f| f as f64).collect();
+        let p2: Vec<CMat> = freqs.iter().map(|&f| plant(f, ts)).collect();
+        let data = DesignData::new(ts, freqs, p2.clone(), p2).unwrap();
+        let notch = Notch {
+            beta: 0.997,
+            rho_bar_hz: 60.0,
+            ts_s: ts,
+        };
+        let grid = GridConfig {
+            n_base: 24,
+            notch_span_hz: 1.0,
+            notch_step_hz: 0.5,
+            max_modes: 1,
+            mode_span_hz: 0.5,
+            mode_step_hz: 0.5,
+        };
+        let (lo, hi) = data.range_hz();
+        let pts = data.points(&design_grid(&grid, lo, hi, 60.0, &data.peaks_hz(1)));
+        let order = 3;
+        let l = Layout { m: 3, n: order };
+        let mut eta = Vec::new();
+        for lifted in [false, true] {
+            let cfg = Alg1Config {
+                order,
+                channel: Channel::RateBounded { zeta_hz: 1.0 },
+                w: 10f64.powf(-0.5),
+                g_min: 0.01,
+                max_iter: 1,
+                eps_rel: 0.01,
+                grid: grid.clone(),
+                fine_factor: 10,
+                max_refinements: 0,
+                add_per_refinement: 0,
+                violation_tol: 1e-3,
+                solve: SolveOptions {
+                    chordal: false,
+                    lifted,
+                    ..SolveOptions::default()
+                },
+            };
+            let sdp = build_sdp(&l, &notch, &pts, &Controller::zero(3, order), &cfg);
+            let mut q = vec![0.0; sdp.nvar()];
+            q[Layout::T] = 1.0;
+            let sol = sdp.solve(&q, cfg.solve).unwrap();
+            let t = sol.x[Layout::T];
+            // The controller must meet its own linearised LMIs (K_c = 0: exact
+            // violations are bounded by the linearised ones): check the exact
+            // stability condition on the design grid at the returned t.
+            let k = l.controller(&sol.x);
+            let worst = violations(&notch, &pts, &k, &cfg, t)
+                .iter()
+                .fold(f64::NEG_INFINITY, |a, v| a.max(v.0));
+            assert!(worst < 1e-5, "lifted {lifted}: exact violation {worst}");
+            eta.push(t.powf(-0.5));
+        }
+        let rel = (eta[0] - eta[1]).abs() / eta[0];
+        assert!(
+            rel < 1e-5,
+            "η direct {} vs lifted {}: {rel:.2e}",
+            eta[0],
+            eta[1]
+        );
+    }
 }

@@ -43,25 +43,135 @@ fn zpow(omega: f64, i: i32) -> C64 {
     C64::from_polar(1.0, -omega * i as f64)
 }
 
-/// The affine pieces of Φ = Y + N̄ X P2 (constant and derivatives).
+/// How X(e^{jω}) and Y(e^{jω}) enter one frequency's LMIs: which SDP
+/// columns, with which complex factor (X(e^{jω})(a, b) = Σ (column value) × factor).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Param {
+    /// Directly through every coefficient: column `l.x(i, a, b)` with factor
+    /// z⁻ⁱ (and `l.y(i, a, b)`, i ≥ 1). Every cone row then depends on all
+    /// 18n + 9 coefficients (a dense constraint matrix).
+    Coefficients,
+    /// Through this frequency's own local reals, starting at `base`
+    /// ([`LocalLayout`]): Re and Im of X(e^{jω})(a, b) and of
+    /// (Y(e^{jω}) − I)(a, b), factors 1 and j. The lifted SDP ties them to the
+    /// coefficients by equality rows ([`LocalLayout::ties`]).
+    Local {
+        /// First column of the 4m² local reals.
+        base: usize,
+    },
+}
+
+/// The 4m² local reals of one frequency in the lifted SDP:
+/// `[Re X(a,b), Im X(a,b)] (row-major a, b) …, [Re Ỹ(a,b), Im Ỹ(a,b)] …`,
+/// Ỹ = Y(e^{jω}) − I = Σ_{i≥1} Yᵢ z⁻ⁱ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LocalLayout {
+    /// First column.
+    pub base: usize,
+    /// Controller size m.
+    pub m: usize,
+}
+
+impl LocalLayout {
+    /// Number of local reals per frequency (4m²).
+    pub fn len(&self) -> usize {
+        4 * self.m * self.m
+    }
+
+    /// Never empty for m ≥ 1.
+    pub fn is_empty(&self) -> bool {
+        self.m == 0
+    }
+
+    /// Column of Re (im = false) or Im (im = true) of X(e^{jω})(a, b).
+    pub fn x(&self, a: usize, b: usize, im: bool) -> usize {
+        self.base + 2 * (a * self.m + b) + usize::from(im)
+    }
+
+    /// Column of Re / Im of (Y(e^{jω}) − I)(a, b).
+    pub fn y(&self, a: usize, b: usize, im: bool) -> usize {
+        self.base + 2 * self.m * self.m + 2 * (a * self.m + b) + usize::from(im)
+    }
+
+    /// The equality rows tying the locals to the coefficients at ω:
+    /// local − Σᵢ Re/Im(z⁻ⁱ) coefficientᵢ = 0, as sparse (column, value) lists.
+    pub fn ties(&self, l: &Layout, omega: f64) -> Vec<Vec<(usize, f64)>> {
+        let m = self.m;
+        let mut rows = Vec::with_capacity(self.len());
+        for is_y in [false, true] {
+            for a in 0..m {
+                for b in 0..m {
+                    for im in [false, true] {
+                        let (loc, i0) = if is_y {
+                            (self.y(a, b, im), 1)
+                        } else {
+                            (self.x(a, b, im), 0)
+                        };
+                        let mut r = Vec::with_capacity(l.n + 2);
+                        r.push((loc, 1.0));
+                        for i in i0..=l.n {
+                            let z = zpow(omega, i as i32);
+                            let v = if im { z.im } else { z.re };
+                            if v != 0.0 {
+                                let col = if is_y { l.y(i, a, b) } else { l.x(i, a, b) };
+                                r.push((col, -v));
+                            }
+                        }
+                        rows.push(r);
+                    }
+                }
+            }
+        }
+        rows
+    }
+}
+
+impl Param {
+    /// (column, factor) of X(e^{jω})(a, b) (y = false) or Y(e^{jω})(a, b) − δ_ab (y = true).
+    fn terms(&self, l: &Layout, omega: f64, a: usize, b: usize, y: bool) -> Vec<(usize, C64)> {
+        match *self {
+            Param::Coefficients => {
+                let i0 = usize::from(y);
+                (i0..=l.n)
+                    .map(|i| {
+                        let col = if y { l.y(i, a, b) } else { l.x(i, a, b) };
+                        (col, zpow(omega, i as i32))
+                    })
+                    .collect()
+            }
+            Param::Local { base } => {
+                let ll = LocalLayout { base, m: l.m };
+                let col = |im| if y { ll.y(a, b, im) } else { ll.x(a, b, im) };
+                vec![
+                    (col(false), C64::new(1.0, 0.0)),
+                    (col(true), C64::new(0.0, 1.0)),
+                ]
+            }
+        }
+    }
+}
+
+/// The affine pieces of Φ = Y + N̄ X P2 (constant and derivatives; `y`:
+/// whether the column also enters Y itself, hence B or R).
 struct PhiParts {
     c0: CMat,
     d: Vec<(usize, CMat)>,
+    y: Vec<bool>,
 }
 
-fn phi_parts(l: &Layout, fp: &FreqPoint, nb: C64, right: Option<&CMat>) -> PhiParts {
+fn phi_parts(l: &Layout, fp: &FreqPoint, nb: C64, right: Option<&CMat>, param: Param) -> PhiParts {
     // right = Some(P2⁻¹) gives Φ_p = Y P2⁻¹ + N̄ X, else Φ = Y + N̄ X P2.
     let m = l.m;
     let mut d = Vec::with_capacity((2 * l.n + 1) * m * m);
+    let mut is_y = Vec::with_capacity((2 * l.n + 1) * m * m);
     let c0 = match right {
         Some(r) => r.clone(),
         None => CMat::identity(m, m),
     };
-    for i in 0..=l.n {
-        let zi = zpow(fp.omega, i as i32);
-        for a in 0..m {
-            for b in 0..m {
-                // ∂/∂Xᵢ(a,b)
+    for a in 0..m {
+        for b in 0..m {
+            for (j, zi) in param.terms(l, fp.omega, a, b, false) {
+                // ∂/∂X(a,b)
                 let mut fx = CMat::zeros(m, m);
                 match right {
                     Some(_) => fx[(a, b)] = nb * zi,
@@ -71,23 +181,25 @@ fn phi_parts(l: &Layout, fp: &FreqPoint, nb: C64, right: Option<&CMat>) -> PhiPa
                         }
                     }
                 }
-                d.push((l.x(i, a, b), fx));
-                if i >= 1 {
-                    let mut fy = CMat::zeros(m, m);
-                    match right {
-                        Some(r) => {
-                            for col in 0..m {
-                                fy[(a, col)] = zi * r[(b, col)];
-                            }
+                d.push((j, fx));
+                is_y.push(false);
+            }
+            for (j, zi) in param.terms(l, fp.omega, a, b, true) {
+                let mut fy = CMat::zeros(m, m);
+                match right {
+                    Some(r) => {
+                        for col in 0..m {
+                            fy[(a, col)] = zi * r[(b, col)];
                         }
-                        None => fy[(a, b)] = zi,
                     }
-                    d.push((l.y(i, a, b), fy));
+                    None => fy[(a, b)] = zi,
                 }
+                d.push((j, fy));
+                is_y.push(true);
             }
         }
     }
-    PhiParts { c0, d }
+    PhiParts { c0, d, y: is_y }
 }
 
 /// Assemble [[top, off*], [off, low]] from blocks.
@@ -126,12 +238,13 @@ pub fn stability_lmi(
     fp: &FreqPoint,
     kc: &Controller,
     ch: Channel,
+    param: Param,
 ) -> HermLmi {
     let m = l.m;
     let nb = notch.n_bar_at(fp.omega);
     let phic = phi_c(kc, fp, nb);
     let g = 1.0 / phic.norm().max(1e-12);
-    let parts = phi_parts(l, fp, nb, None);
+    let parts = phi_parts(l, fp, nb, None, param);
     let (lc, ld) = linearised(&parts, &phic, g * g);
     let cb = notch.c_per_hz() * notch.beta;
     let zi1 = zpow(fp.omega, 1);
@@ -168,14 +281,9 @@ pub fn stability_lmi(
         tt[(i, i)] = C64::new(1.0, 0.0);
     }
     fj.push((Layout::T, blocks(&tt, &zero_off, &zero_low)));
-    let ystart = if l.n >= 1 { l.y(1, 0, 0) } else { l.len() };
-    for ((j, dl), (_, dphi)) in ld.into_iter().zip(parts.d.iter()) {
+    for (((j, dl), (_, dphi)), &is_y) in ld.into_iter().zip(parts.d.iter()).zip(&parts.y) {
         // Y-variables also enter B: ∂Y/∂Yᵢ(a,b) = ∂Φ/∂Yᵢ(a,b) = z⁻ⁱ E_ab.
-        let off = if j >= ystart {
-            bmap(dphi)
-        } else {
-            zero_off.clone()
-        };
+        let off = if is_y { bmap(dphi) } else { zero_off.clone() };
         fj.push((j, blocks(&zero_top, &off, &dl)));
     }
     HermLmi { f0, fj }
@@ -188,6 +296,7 @@ pub fn performance_lmi(
     fp: &FreqPoint,
     kc: &Controller,
     w: f64,
+    param: Param,
 ) -> Option<HermLmi> {
     let m = l.m;
     let nd = fp.p1.ncols();
@@ -195,20 +304,20 @@ pub fn performance_lmi(
     let p2i = fp.p2.clone().try_inverse()?;
     let phic = phi_c(kc, fp, nb) * &p2i;
     let g = 1.0 / phic.norm().max(1e-12);
-    let parts = phi_parts(l, fp, nb, Some(&p2i));
+    let parts = phi_parts(l, fp, nb, Some(&p2i), param);
     let (lc, ld) = linearised(&parts, &phic, g * g);
     let r0 = &p2i * &fp.p1 * C64::new(w * g, 0.0);
     let top = CMat::identity(nd, nd);
     let f0 = blocks(&top, &r0, &lc);
     let zero_top = CMat::zeros(nd, nd);
     let zero_off = CMat::zeros(m, nd);
-    let ystart = if l.n >= 1 { l.y(1, 0, 0) } else { l.len() };
     let fj = ld
         .into_iter()
         .zip(parts.d.iter())
-        .map(|((j, dl), (_, dphi))| {
+        .zip(&parts.y)
+        .map(|(((j, dl), (_, dphi)), &is_y)| {
             // ∂R/∂Yᵢ(a,b) = zⁱ E_ab P2⁻¹ P1 W γ = (∂Φ_p/∂Yᵢ(a,b)) P1 W γ.
-            let off = if j >= ystart {
+            let off = if is_y {
                 dphi * &fp.p1 * C64::new(w * g, 0.0)
             } else {
                 zero_off.clone()

@@ -46,6 +46,35 @@ pub struct SolveOptions {
     pub max_iter: u32,
     /// clarabel's threads (0 = its default).
     pub threads: u32,
+    /// Algorithm 1's formulation: lifted (per-frequency local copies of
+    /// X(e^{jω}), Y(e^{jω}) tied to the coefficients by sparse equalities,
+    /// [`super::lmis::Param::Local`]) or direct (every cone on every
+    /// coefficient). Same feasible set; the lifted KKT system factors locally.
+    pub lifted: bool,
+    /// clarabel's sparse LDLᵀ for the KKT system.
+    pub kkt: KktSolver,
+}
+
+/// clarabel's direct KKT solver (`direct_solve_method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KktSolver {
+    /// QDLDL (clarabel's default, always built).
+    Qdldl,
+    /// faer's supernodal LDLᵀ (needs the `faer` feature of `controllers`).
+    Faer,
+}
+
+impl KktSolver {
+    /// Whether this build has faer (the `faer` feature).
+    pub const FAER_BUILT: bool = cfg!(feature = "faer");
+
+    /// clarabel's name for it.
+    pub fn name(self) -> &'static str {
+        match self {
+            KktSolver::Qdldl => "qdldl",
+            KktSolver::Faer => "faer",
+        }
+    }
 }
 
 impl Default for SolveOptions {
@@ -54,6 +83,8 @@ impl Default for SolveOptions {
             chordal: true,
             max_iter: 200,
             threads: 0,
+            lifted: true,
+            kkt: KktSolver::Qdldl,
         }
     }
 }
@@ -122,6 +153,11 @@ impl Sdp {
         }
     }
 
+    /// Number of variables.
+    pub fn nvar(&self) -> usize {
+        self.nvar
+    }
+
     /// Number of constraint rows so far.
     pub fn rows(&self) -> usize {
         self.b.len()
@@ -169,6 +205,25 @@ impl Sdp {
         self.cones.push(SupportedConeT::ZeroConeT(1));
     }
 
+    /// A block of equalities, one per row: Σ aⱼ xⱼ = 0 (one zero cone).
+    pub fn add_eqs(&mut self, rows: &[Vec<(usize, f64)>]) {
+        if rows.is_empty() {
+            return;
+        }
+        for row in rows {
+            let r = self.b.len();
+            for &(j, v) in row {
+                if v != 0.0 {
+                    self.ii.push(r);
+                    self.jj.push(j);
+                    self.vv.push(v);
+                }
+            }
+            self.b.push(0.0);
+        }
+        self.cones.push(SupportedConeT::ZeroConeT(rows.len()));
+    }
+
     /// b₀ + Σ aⱼ xⱼ ≥ 0.
     pub fn add_ge(&mut self, b0: f64, a: &[(usize, f64)]) {
         let cols: Vec<(usize, Vec<f64>)> = a.iter().map(|(j, v)| (*j, vec![*v])).collect();
@@ -190,6 +245,7 @@ impl Sdp {
             .max_iter(opt.max_iter)
             .chordal_decomposition_enable(opt.chordal)
             .max_threads(opt.threads)
+            .direct_solve_method(opt.kkt.name().to_string())
             .build()
             .map_err(|e| LpvError::Solver(format!("settings: {e}")))?;
         let mut s = DefaultSolver::new(&p, q, &a, &self.b, &self.cones, settings)
