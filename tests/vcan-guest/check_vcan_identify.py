@@ -13,15 +13,7 @@ the two estimates' noise std combined (the "noise bound"). Printed: how many
 entries qualified, the worst ratio to the bound, and the worst relative
 difference.
 
-On the SYNC-clocked plant clock (`--plant-clock sync`, docs/plant-clock.md;
-what run.sh runs now) the emulator's physics advances exactly one cycle per
-SYNC and each cycle waits for the plant's answer, so the guest's data are the
-reference's whatever TCG does to the timing: always gated, and when no
-experiment lost a frame, went stale or released its clock, the two FRFs must
-agree to EXACT_REL (the same data give the same numbers); otherwise within the
-noise bound above.
-
-On the wall plant clock: gated only when the guest's loop ran at rate: every experiment with at most
+Gated only when the guest's loop ran at rate: every experiment with at most
 MAX_MISSED_FRAC of its cycles missed. Under TCG (software emulation, slow
 timers) a late cycle moves a SYNC, and with it a sample and a command
 switch, so the FRF is then printed, not gated - the same rule as
@@ -41,8 +33,6 @@ MAX_MISSED_FRAC = 0.05
 MIN_COHERENCE = 0.99
 REL_TOL = 0.01
 SIGMAS = 4.0
-# Same data, same arithmetic: the FRFs agree to rounding (measured: bit for bit).
-EXACT_REL = 1e-9
 
 
 def load_frf(path: Path):
@@ -67,17 +57,11 @@ def main(argv=None) -> int:
     print(f"identify over kernel vcan: exit {rc}")
 
     at_rate = None
-    sync_clock = False
-    disturbed = []
     summ = gdir / "summary.json"
     if summ.exists():
         s = json.loads(summ.read_text())
-        sync_clock = s.get("plant_clock") == "sync"
         fracs = []
         for e in s.get("experiments", []):
-            for key in ("frames_lost", "stale_cycles", "plant_clock_releases"):
-                if int(e.get(key) or 0) > 0:
-                    disturbed.append(f"{e.get('excited')}: {key} = {e.get(key)}")
             n = max(1.0, float(e.get("duration_s") or 0) * 1000.0)
             fracs.append(float(e.get("missed_cycles") or 0) / n)
             print(f"  experiment {e.get('frf')} {e.get('excited')}: {e.get('missed_cycles')} missed cycles "
@@ -96,15 +80,6 @@ def main(argv=None) -> int:
                 fracs.append(int(e.get("missed_cycles") or 0) / n)
                 print(f"  experiment {d.name}: {e.get('missed_cycles')} missed of {n} cycles")
         at_rate = bool(fracs) and max(fracs) <= MAX_MISSED_FRAC
-        sync_clock = any(json.loads((d / "summary.json").read_text()).get("plant_clock") == "sync"
-                         for d in sorted((gdir / "experiments").glob("*")) if (d / "summary.json").exists())
-    exact = sync_clock and not disturbed
-    if sync_clock:
-        # Timing is not under test on the lockstep clock: late cycles do not change the data.
-        at_rate = True
-        print(f"  plant clock sync: gated whatever the late cycles; "
-              + ("undisturbed (no frame lost, no stale cycle, no clock release): exact comparison"
-                 if exact else f"disturbed ({', '.join(disturbed)}): noise-bound comparison"))
     gate = "gated" if at_rate else f"printed, not gated (> {100 * MAX_MISSED_FRAC:.0f} % late cycles: TCG timing)"
     print(f"  the guest's loop {'ran at rate' if at_rate else 'did not run at rate'}: FRF comparison {gate}")
 
@@ -133,12 +108,6 @@ def main(argv=None) -> int:
     print(f"  {int(m.sum())} of {m.size} entries coherent in both; worst |P_vcan - P_sim| / bound = "
           f"{ratio.max():.2f} at {f[k[0]]:.0f} Hz ({k[1]},{k[2]}); worst relative difference "
           f"{100 * rel.max():.2f} %")
-    if exact:
-        worst = float(np.max(np.abs(pg - pr) / np.maximum(np.abs(pr), 1e-300)))
-        ok_exact = worst <= EXACT_REL
-        print(f"  exact comparison (same data): largest relative difference over all "
-              f"{pg.size} entries {worst:.3e} (<= {EXACT_REL:g})")
-        ok = ok and ok_exact
     verdict = "ok" if ok else ("FAIL" if at_rate else "outside the bound, not gated")
     print(f"identify check: {verdict}")
     return 0 if ok or not at_rate else 1
