@@ -510,9 +510,15 @@ async fn run_inner(
     let emu_thread = match (rig, emu_port) {
         (Some(rig), Some(port)) => {
             shared_rig = None;
-            // Alone, the emulator side runs for the duration plus a margin for the controller's start.
-            let until_ns =
-                port.now_ns() + ((duration_s + if run_ctrl { 1.0 } else { 0.0 }) * 1e9) as u64;
+            // Alone, the emulator side runs for the duration. Beside the controller
+            // it runs until the controller is done (the stop flag below): a
+            // controller behind real time (lockstep on a starved host, or late
+            // cycles at the end) must not lose its plant before its last cycle.
+            let until_ns = if run_ctrl {
+                u64::MAX
+            } else {
+                port.now_ns() + (duration_s * 1e9) as u64
+            };
             let sc_restart = sc.clone();
             let side = EmulatorSide {
                 bus: port,

@@ -233,7 +233,9 @@ pub struct ControllerSide {
     pub reference: Profile,
     /// Cycle period, ns.
     pub period_ns: u64,
-    /// Receive window after SYNC, ns.
+    /// Receive window after SYNC, ns. A period or more means lockstep (the
+    /// SYNC-clocked plant clock): the window then runs from the SYNC sent,
+    /// whatever the deadline.
     pub window_ns: u64,
     /// Cycles to run.
     pub cycles: u64,
@@ -417,6 +419,7 @@ impl ControllerSide {
         // Latest close of the receive window after the deadline: half of the
         // nominal slack after the window stays for the law and the commands.
         let window_latest_ns = self.window_ns + self.period_ns.saturating_sub(self.window_ns) / 2;
+        let lockstep = self.window_ns >= self.period_ns;
         let mut sync_counter: u8 = 0;
         // Driver lifecycle start (off the hot path: NMT start-up, SDO, power-up).
         // A failure names the device; the drivers started before it are stopped
@@ -510,11 +513,20 @@ impl ControllerSide {
             // measured from the SYNC that actually went out (the controller's own
             // late wake-up must not eat it), and closes at the latest
             // `window_latest_ns` after the deadline, so the control law and the
-            // commands still go out before the next deadline.
-            let window_end = sync_out
-                .saturating_add(self.window_ns)
-                .min(deadline + window_latest_ns)
-                .max(deadline + self.window_ns);
+            // commands still go out before the next deadline. Lockstep (a window
+            // of a period or more: the SYNC-clocked plant clock; a wall-clock
+            // window is refused at load unless shorter than the period): the
+            // window runs from the SYNC whatever the deadline, so a controller
+            // that has fallen behind its deadlines (a starved guest) still waits
+            // for the plant's answer instead of closing the window at once.
+            let window_end = if lockstep {
+                sync_out.saturating_add(self.window_ns)
+            } else {
+                sync_out
+                    .saturating_add(self.window_ns)
+                    .min(deadline + window_latest_ns)
+                    .max(deadline + self.window_ns)
+            };
             // The controller itself woke too late for a whole window.
             let short_window = window_end < sync_out.saturating_add(self.window_ns);
             let mut frames_rx: u16 = 0;

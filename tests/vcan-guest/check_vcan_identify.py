@@ -13,13 +13,23 @@ the two estimates' noise std combined (the "noise bound"). Printed: how many
 entries qualified, the worst ratio to the bound, and the worst relative
 difference.
 
-Gated only when the guest's loop ran at rate: every experiment with at most
-MAX_MISSED_FRAC of its cycles missed. Under TCG (software emulation, slow
-timers) a late cycle moves a SYNC, and with it a sample and a command
-switch, so the FRF is then printed, not gated - the same rule as
-check_vcan_run.py uses for control metrics. A guest identification that
-fails outright (exit 2: no FRF written) fails the check when the loop ran at
-rate, and is reported otherwise.
+On the SYNC-clocked plant clock (`--plant-clock sync`, docs/plant-clock.md:
+the plant advances one period per SYNC, the controller waits for its answer)
+the guest's lateness does not reach the data, so the comparison is always
+gated, provided lockstep held in every experiment: no frame lost, no stale
+cycle, no release of the plant clock (each printed; any of them fails the
+check, since on kernel vcan it is the bus path losing or delaying frames).
+The guest's FRF is then the simulated bus's (same seed): the noise bound
+applies, and the largest relative difference is printed (0 when bit-equal).
+
+On the wall plant clock the comparison is gated only when the guest's loop
+ran at rate: every experiment with at most MAX_MISSED_FRAC of its cycles
+missed. Under TCG (software emulation, slow timers) a late cycle moves a
+SYNC, and with it a sample and a command switch, so the FRF is then printed,
+not gated - the same rule as check_vcan_run.py uses for control metrics.
+
+A guest identification that fails outright (exit 2: no FRF written) fails
+the check whenever it is gated, and is reported otherwise.
 """
 
 import argparse
@@ -57,31 +67,55 @@ def main(argv=None) -> int:
     print(f"identify over kernel vcan: exit {rc}")
 
     at_rate = None
+    lockstep = None  # sync plant clock: did lockstep hold in every experiment?
     summ = gdir / "summary.json"
     if summ.exists():
         s = json.loads(summ.read_text())
         fracs = []
+        held = []
         for e in s.get("experiments", []):
             n = max(1.0, float(e.get("duration_s") or 0) * 1000.0)
             fracs.append(float(e.get("missed_cycles") or 0) / n)
+            breaks = {k: int(e.get(k) or 0) for k in ("frames_lost", "stale_cycles", "plant_clock_releases")}
+            held.append(not any(breaks.values()))
             print(f"  experiment {e.get('frf')} {e.get('excited')}: {e.get('missed_cycles')} missed cycles "
-                  f"({100 * fracs[-1]:.1f} %), {e.get('frames_lost')} frames lost, wall {e.get('wall_s', 0):.1f} s")
+                  f"({100 * fracs[-1]:.1f} %), {breaks['frames_lost']} frames lost, {breaks['stale_cycles']} stale "
+                  f"cycles, {breaks['plant_clock_releases']} plant-clock releases, wall {e.get('wall_s', 0):.1f} s")
         at_rate = bool(fracs) and max(fracs) <= MAX_MISSED_FRAC
+        if s.get("plant_clock") == "sync":
+            lockstep = bool(held) and all(held)
         for name, m in sorted(s.get("metrics", {}).items()):
             print(f"  metric {name} = {m.get('value')} ({'ok' if m.get('pass') else 'FAIL'}: {m.get('note', '')})")
     else:
         # Refused before the summary (coherence check): read the experiments' own summaries.
         fracs = []
+        held = []
         for d in sorted((gdir / "experiments").glob("*")):
             p = d / "summary.json"
             if p.exists():
                 e = json.loads(p.read_text())
                 n = max(1, int(e.get("cycles") or 0))
                 fracs.append(int(e.get("missed_cycles") or 0) / n)
-                print(f"  experiment {d.name}: {e.get('missed_cycles')} missed of {n} cycles")
+                lost = int((e.get("frames") or {}).get("lost") or 0)
+                rel = int((e.get("emulator") or {}).get("plant_clock_releases") or 0)
+                held.append(lost == 0 and rel == 0)
+                print(f"  experiment {d.name}: {e.get('missed_cycles')} missed of {n} cycles, "
+                      f"{lost} frames lost, {rel} plant-clock releases")
+                if e.get("plant_clock") == "sync":
+                    lockstep = bool(held) and all(held)
         at_rate = bool(fracs) and max(fracs) <= MAX_MISSED_FRAC
-    gate = "gated" if at_rate else f"printed, not gated (> {100 * MAX_MISSED_FRAC:.0f} % late cycles: TCG timing)"
-    print(f"  the guest's loop {'ran at rate' if at_rate else 'did not run at rate'}: FRF comparison {gate}")
+    if lockstep is not None:
+        gate = "gated (sync plant clock: lateness does not reach the data)"
+        print(f"  sync plant clock: lockstep {'held' if lockstep else 'BROKEN'} in every experiment")
+        if not lockstep:
+            print("identify check: FAIL: on the sync plant clock a lost frame, a stale cycle or a clock "
+                  "release over kernel vcan is the bus path's fault")
+            return 1
+        print(f"  the guest's loop {'ran at rate' if at_rate else 'did not run at rate'}: FRF comparison {gate}")
+        at_rate = True  # gate everything below
+    else:
+        gate = "gated" if at_rate else f"printed, not gated (> {100 * MAX_MISSED_FRAC:.0f} % late cycles: TCG timing)"
+        print(f"  the guest's loop {'ran at rate' if at_rate else 'did not run at rate'}: FRF comparison {gate}")
 
     gfrf = gdir / "frf.json"
     if not gfrf.exists():
@@ -107,7 +141,7 @@ def main(argv=None) -> int:
     ok = bool(ratio.max() <= 1.0)
     print(f"  {int(m.sum())} of {m.size} entries coherent in both; worst |P_vcan - P_sim| / bound = "
           f"{ratio.max():.2f} at {f[k[0]]:.0f} Hz ({k[1]},{k[2]}); worst relative difference "
-          f"{100 * rel.max():.2f} %")
+          f"{rel.max():.3g} (0: bit for bit)")
     verdict = "ok" if ok else ("FAIL" if at_rate else "outside the bound, not gated")
     print(f"identify check: {verdict}")
     return 0 if ok or not at_rate else 1

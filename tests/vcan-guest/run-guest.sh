@@ -14,7 +14,7 @@
 #                     quick probe says it works (real vmx/svm, not kvm_pvm,
 #                     and the kernel reaches /init within the probe time);
 #                     otherwise TCG.
-#   HILBENCH_GUEST_TIMEOUT  hard timeout in seconds (default 600)
+#   HILBENCH_GUEST_TIMEOUT  hard timeout in seconds (default 1500)
 #   HILBENCH_GUEST_MEM / HILBENCH_GUEST_SMP  (default 512 / 2)
 set -euo pipefail
 
@@ -32,7 +32,7 @@ SCRIPT="${SCRIPT#"$SHARE"/}"
 [ -f "$SHARE/$SCRIPT" ] || { log "no $SHARE/$SCRIPT"; exit 2; }
 case "$SCRIPT" in *[[:space:]]*) log "script path must not contain spaces"; exit 2 ;; esac
 
-TIMEOUT="${HILBENCH_GUEST_TIMEOUT:-600}"
+TIMEOUT="${HILBENCH_GUEST_TIMEOUT:-1500}"
 MEM="${HILBENCH_GUEST_MEM:-512}"
 SMP="${HILBENCH_GUEST_SMP:-2}"
 CONSOLE="$SHARE/console.log"

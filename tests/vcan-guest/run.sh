@@ -98,7 +98,11 @@ TIMES+=("static bench build: $(since "$t") s")
 # from its backlog after write() succeeded are gated on the kernel's own
 # softnet drop count and on the receivers' E2E loss counts (check_vcan_run.py).
 SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo robot-state-feedback}"
-IDENTIFY_ARGS="--sim-time --amplitude 2.5 --band-gain 10:40:0.1 --periods 8 --transient 2"
+# The identification is compared with the simulated bus's bit for bit (the
+# guest runs it on the SYNC-clocked plant clock, below), not against the 1 %
+# rule, which needs far longer experiments (docs/identification.md): 2 periods
+# after 1 transient keep it ≈ 2-4 min of guest time under TCG.
+IDENTIFY_ARGS="--sim-time --amplitude 2.5 --band-gain 10:40:0.1 --periods 2 --transient 1"
 t=$(now)
 for sc in $SCENARIOS; do
     log "reference: bench run $sc --bus sim --sim-time --duration $D"
@@ -126,11 +130,20 @@ printf 'D=%s\nSCENARIOS="%s"\n' "$D" "$SCENARIOS" > "$SHARE/guest.env"
 # The host's start-up caches (the autopilot's LMI solution, see the reference runs).
 printf 'export TMPDIR="$SHARE/cache"\n' >> "$SHARE/guest.env"
 if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
-    # In the guest: real time on the kernel's vcan (no --sim-time).
-    # Wall plant clock: the SYNC-clocked run (docs/plant-clock.md) gave no FRF
-    # in the guest (CI 2026-12-14: 10000 of 10000 cycles late, coherence 0);
-    # until that is understood the guest FRF is compared only when the loop ran at rate.
-    printf 'IDENTIFY=mivida\nIDENTIFY_ARGS="%s"\n' "${IDENTIFY_ARGS/--sim-time /}" >> "$SHARE/guest.env"
+    # In the guest: real time on the kernel's vcan (no --sim-time), on the
+    # SYNC-clocked plant clock (docs/plant-clock.md): the plant advances one
+    # period per SYNC and the controller waits for its answer, so TCG's
+    # lateness (every cycle late) does not reach the data and the FRF is gated
+    # against the simulated bus's (check_vcan_identify.py).
+    # HILBENCH_VCAN_PLANT_CLOCK=wall: the wall clock instead (then compared
+    # only when the guest's loop ran at rate).
+    GUEST_IDENTIFY_ARGS="${IDENTIFY_ARGS/--sim-time /} --plant-clock ${HILBENCH_VCAN_PLANT_CLOCK:-sync}"
+    # The plant clock's release backstop (a dead controller) after 10 s of SYNC
+    # silence instead of 1 s: the starved guest has paused the loop for more than
+    # a second (CI host at load 15: 6 releases in one experiment), which breaks lockstep.
+    sed 's/^\[timing\]$/[timing]\nplant_sync_timeout_ms = 10000/' "$REPO/scenarios/mivida.toml" > "$SHARE/mivida-lockstep.toml"
+    grep -q '^plant_sync_timeout_ms = 10000' "$SHARE/mivida-lockstep.toml" || { log "mivida.toml: no [timing] line"; exit 2; }
+    printf 'IDENTIFY="$SHARE/mivida-lockstep.toml"\nIDENTIFY_ARGS="%s"\n' "$GUEST_IDENTIFY_ARGS" >> "$SHARE/guest.env"
 fi
 # The guest's fault campaign (guest-test.sh FAULTS=1, judged by check_vcan_faults.py):
 # the fin servo with stop_on_alarm on, so an alarm commands the safe state.
