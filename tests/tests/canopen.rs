@@ -3,6 +3,16 @@
 
 mod common;
 
+/// `bench canopen sdo read NODE INDEX SUB --bus BUS` prints `needle` (`why` names the check).
+fn sdo_read_shows(bus: &str, node: &str, index: &str, sub: &str, needle: &str, why: &str) {
+    let rd = common::bench(&["canopen", "sdo", "read", node, index, sub, "--bus", bus]);
+    assert!(
+        String::from_utf8_lossy(&rd.stdout).contains(needle),
+        "{why}{}",
+        common::text(&rd)
+    );
+}
+
 use drivers::transport::udp::{UdpBus, UdpConfig};
 use plant_emulators::canopen::{drive_node, host::host, DriveParams};
 use plant_emulators::robot::motor::MotorParams;
@@ -127,29 +137,14 @@ fn bench_canopen_cli_scans_reads_writes_and_commands_nmt() {
         "{t}"
     );
 
-    let rd = common::bench(&["canopen", "sdo", "read", "7", "0x6065", "0", "--bus", &bus]);
-    assert!(
-        String::from_utf8_lossy(&rd.stdout).contains("= 0x00001000 (4096)"),
-        "{}",
-        common::text(&rd)
-    );
+    sdo_read_shows(&bus, "7", "0x6065", "0", "= 0x00001000 (4096)", "");
     let wr = common::bench(&[
         "canopen", "sdo", "write", "7", "0x6065", "0", "1234", "--bus", &bus,
     ]);
     assert!(wr.status.success(), "{}", common::text(&wr));
-    let rd = common::bench(&["canopen", "sdo", "read", "7", "0x6065", "0", "--bus", &bus]);
-    assert!(
-        String::from_utf8_lossy(&rd.stdout).contains("(1234)"),
-        "{}",
-        common::text(&rd)
-    );
+    sdo_read_shows(&bus, "7", "0x6065", "0", "(1234)", "");
     // Segmented upload of the device name.
-    let rd = common::bench(&["canopen", "sdo", "read", "7", "0x1008", "0", "--bus", &bus]);
-    assert!(
-        String::from_utf8_lossy(&rd.stdout).contains("\"hilbench drive\""),
-        "{}",
-        common::text(&rd)
-    );
+    sdo_read_shows(&bus, "7", "0x1008", "0", "\"hilbench drive\"", "");
 
     // Aborts are named as CiA 301 names them; bad input is refused clearly.
     let bad = common::bench(&["canopen", "sdo", "read", "7", "0x1234", "0", "--bus", &bus]);
@@ -207,11 +202,13 @@ fn bench_canopen_cli_scans_reads_writes_and_commands_nmt() {
         "{}",
         common::text(&rs)
     );
-    let rd = common::bench(&["canopen", "sdo", "read", "7", "0x6065", "0", "--bus", &bus]);
-    assert!(
-        String::from_utf8_lossy(&rd.stdout).contains("(4096)"),
-        "reset node restores defaults: {}",
-        common::text(&rd)
+    sdo_read_shows(
+        &bus,
+        "7",
+        "0x6065",
+        "0",
+        "(4096)",
+        "reset node restores defaults: ",
     );
 
     stop.store(true, Ordering::Relaxed);
@@ -260,18 +257,8 @@ fn bench_master_finds_and_drives_a_python_canopen_local_node() {
         "canopen", "sdo", "write", "9", "0x6065", "0", "777", "--bus", &bus,
     ]);
     assert!(wr.status.success(), "{}", common::text(&wr));
-    let rd = common::bench(&["canopen", "sdo", "read", "9", "0x6065", "0", "--bus", &bus]);
-    assert!(
-        String::from_utf8_lossy(&rd.stdout).contains("(777)"),
-        "{}",
-        common::text(&rd)
-    );
-    let rd = common::bench(&["canopen", "sdo", "read", "9", "0x1008", "0", "--bus", &bus]);
-    assert!(
-        String::from_utf8_lossy(&rd.stdout).contains("\"hilbench drive\""),
-        "{}",
-        common::text(&rd)
-    );
+    sdo_read_shows(&bus, "9", "0x6065", "0", "(777)", "");
+    sdo_read_shows(&bus, "9", "0x1008", "0", "\"hilbench drive\"", "");
     let st = common::bench(&["canopen", "nmt", "start", "9", "--bus", &bus]);
     assert!(st.status.success(), "{}", common::text(&st));
 
