@@ -540,6 +540,8 @@ def main(argv=None) -> int:
         print(stats_line("candump SYNC -> sensors back", rts))
         print(stats_line("candump SYNC -> FIN_CMD", delays))
     autopilot_checks(rep, summaries, ref)
+    from check_mivida import mivida_checks  # beside this file: the MIVIDA LPV experiment (issue 4)
+    mivida_checks(rep, summaries, ref, comparable)
     rep.print()
     return 0 if rep.ok() else 1
 

@@ -74,7 +74,7 @@ else
     log "building static bench (release, $TARGET, crt-static)"
     (cd "$REPO" && RUSTFLAGS="-C target-feature=+crt-static" \
         cargo build --release --target "$TARGET" -p bench --no-default-features)
-    BIN="$REPO/target/$TARGET/release/bench"
+    BIN="${CARGO_TARGET_DIR:-$REPO/target}/$TARGET/release/bench"
 fi
 [ -x "$BIN" ] || { log "no bench binary at $BIN"; exit 2; }
 if file -L "$BIN" | grep -q 'dynamically linked'; then
@@ -99,13 +99,35 @@ TIMES+=("static bench build: $(since "$t") s")
 # softnet drop count and on the receivers' E2E loss counts (check_vcan_run.py).
 SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo robot-state-feedback}"
 IDENTIFY_ARGS="--sim-time --amplitude 2.5 --band-gain 10:40:0.1 --periods 8 --transient 2"
+# Per-scenario preparation on the host (generic): scenarios/<name>.sh SHARE REPO,
+# when it exists, prepares what the scenario needs (e.g. mivida-fixed: its
+# controller, designed here) and writes SHARE/scenario-args/<name>.env, which
+# the reference below and guest-test.sh source: SC_D (the controller's run
+# time, default D), SC_ARGS (both sides), SC_CTRL_ARGS, SC_EMU_ARGS.
 t=$(now)
 for sc in $SCENARIOS; do
-    log "reference: bench run $sc --bus sim --sim-time --duration $D"
+    if [ -f "$HERE/scenarios/$sc.sh" ]; then
+        log "prepare: scenarios/$sc.sh"
+        BENCH="$SHARE/bench" bash "$HERE/scenarios/$sc.sh" "$SHARE" "$REPO" || { log "preparing $sc failed"; exit 1; }
+    fi
+done
+[ -d "$SHARE/scenario-args" ] && TIMES+=("scenario preparation: $(since "$t") s")
+# sc_env SCENARIO: print the scenario's settings as shell assignments (defaults filled in).
+sc_env() {
+    ( SC_D="$D"; SC_ARGS=""; SC_CTRL_ARGS=""; SC_EMU_ARGS=""
+      # shellcheck disable=SC1090
+      [ -f "$SHARE/scenario-args/$1.env" ] && . "$SHARE/scenario-args/$1.env"
+      printf 'SC_D=%q SC_ARGS=%q SC_CTRL_ARGS=%q SC_EMU_ARGS=%q\n' "$SC_D" "$SC_ARGS" "$SC_CTRL_ARGS" "$SC_EMU_ARGS" )
+}
+t=$(now)
+for sc in $SCENARIOS; do
+    eval "$(sc_env "$sc")"
+    log "reference: bench run $sc --bus sim --sim-time --duration $SC_D $SC_ARGS $SC_CTRL_ARGS"
     set +e
     # TMPDIR: the autopilot's start-up LMI solve (seconds on the host, minutes under
     # TCG) is cached there under a hash of its inputs; the guest reads the same cache.
-    TMPDIR="$SHARE/cache" "$SHARE/bench" run "$sc" --bus sim --sim-time --duration "$D" --out "$REF/$sc" --quiet > "$WORK/ref-$sc.stdout" 2>&1
+    # shellcheck disable=SC2086
+    TMPDIR="$SHARE/cache" "$SHARE/bench" run "$sc" --bus sim --sim-time --duration "$SC_D" $SC_ARGS $SC_CTRL_ARGS --out "$REF/$sc" --quiet > "$WORK/ref-$sc.stdout" 2>&1
     rrc=$?
     set -e
     [ "$rrc" -le 1 ] || { log "reference run of $sc failed ($rrc):"; cat "$WORK/ref-$sc.stdout" >&2; exit 1; }
