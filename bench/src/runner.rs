@@ -311,6 +311,9 @@ impl ControllerSide {
 
     /// Run every cycle. Returns when done, stopped, or when the bus fails for good.
     pub fn run(mut self) -> Result<ControllerReport, crate::BenchError> {
+        // The start-up below t = 0 waits for begins here: mlockall (which faults
+        // in every mapped page: seconds under QEMU TCG) counts as start-up too.
+        let t_before_start = self.bus.now_ns();
         let rt = match self.rt_priority {
             Some(p) => {
                 let r = crate::rt::setup_current_thread(p);
@@ -421,7 +424,6 @@ impl ControllerSide {
         // Driver lifecycle start (off the hot path: NMT start-up, SDO, power-up).
         // A failure names the device; the drivers started before it are stopped
         // again (quick stop), so no device is left running.
-        let t_before_start = self.bus.now_ns();
         {
             let mut bus = RecordingBus {
                 bus: &mut *self.bus,
