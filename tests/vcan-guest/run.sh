@@ -97,7 +97,9 @@ TIMES+=("static bench build: $(since "$t") s")
 # gated (comparability gate), and the frames the starved guest's kernel drops
 # from its backlog after write() succeeded are gated on the kernel's own
 # softnet drop count and on the receivers' E2E loss counts (check_vcan_run.py).
-SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo robot-state-feedback}"
+# mivida-fixed: the MIVIDA LPV law at 60 Hz (issue 4), its controller designed
+# on the host by scenarios/mivida-fixed.sh (cached); attenuation gated only at rate.
+SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo robot-state-feedback mivida-fixed}"
 IDENTIFY_ARGS="--sim-time --amplitude 2.5 --band-gain 10:40:0.1 --periods 8 --transient 2"
 # Per-scenario preparation on the host (generic): scenarios/<name>.sh SHARE REPO,
 # when it exists, prepares what the scenario needs (e.g. mivida-fixed: its
