@@ -67,6 +67,8 @@ def mivida_checks(rep, summaries: dict, ref, comparable) -> None:
         name = check[len("metric "):] if check.startswith("metric ") else None
         if name is not None and (name in OWN or name.startswith(TIMING)):
             continue  # judged below
+        if check == "metrics vs reference":
+            continue  # "no control metric to compare": this experiment's figures are judged below
         if check == "ctrl: exit code" and ok is not True:
             failed = [n for n, m in cm.items() if isinstance(m, dict) and not m.get("pass", True)]
             timing = [n for n in failed if n.startswith(TIMING) or n.startswith(("missed_cycles", "jitter", "latency"))]
@@ -91,7 +93,8 @@ def mivida_checks(rep, summaries: dict, ref, comparable) -> None:
             rep.add(f"mivida: {name}", False if at_rate else None,
                     f"no value in ctrl/summary.json (sim {_value(r)}; {gate_note})")
             continue
-        rep.add(f"mivida: {name}", ok if at_rate else None,
+        # At rate a missing figure fails (ok None -> False).
+        rep.add(f"mivida: {name}", bool(ok) if at_rate else None,
                 f"vcan {_value(m)}  sim {_value(r)}  ({bound}; {gate_note})")
     # watchdog_trips is the emulators' figure (their counter; n/a on the controller side).
     emu = summaries.get("emu") or {}
