@@ -7,6 +7,13 @@ controllers/src/lpv/lmis.rs's doc. Checks that η agrees within 1e-4 relative
 and prints the time ratio.
 
 usage: scripts/bench-lpv-design.py FRF.json [ORDER] [N_BASE]
+Environment: LPV_TOL (both solvers' tol_feas / tol_gap_abs / tol_gap_rel,
+default 1e-8), LPV_ETA_REF_HZ (τ = η_ref² t on both sides, default 0: unscaled),
+LPV_ONCE_BIN (a built lpv_alg1_once instead of cargo run), LPV_ONCE_ARGS
+("lifted faer", …).
+Both solutions are checked against their own constraints (smallest eigenvalue
+of every LMI at the returned point), so a disagreement in η can be told apart
+from a solution that is infeasible by more than the tolerance.
 """
 import json, os, subprocess, sys, tempfile, time
 import numpy as np
@@ -22,8 +29,10 @@ def main():
     env = dict(os.environ)
     env.setdefault("CARGO_TARGET_DIR", os.path.join(root, "target"))
     t0 = time.time()
-    subprocess.run(["cargo", "run", "-q", "--release", "-p", "bench", "--example", "lpv_alg1_once", "--",
-                    frf, str(order), str(n_base), out], check=True, cwd=root, env=env, stdout=subprocess.DEVNULL)
+    once = os.environ.get("LPV_ONCE_BIN")  # a built lpv_alg1_once (skips cargo)
+    cmd = [once] if once else ["cargo", "run", "-q", "--release", "-p", "bench", "--example", "lpv_alg1_once", "--"]
+    subprocess.run(cmd + [frf, str(order), str(n_base), out] + os.environ.get("LPV_ONCE_ARGS", "").split(),
+                   check=True, cwd=root, env=env, stdout=subprocess.DEVNULL)
     d = json.load(open(out))
     rust = d["rust"]
     n, m = d["order"], 3
@@ -32,7 +41,8 @@ def main():
     cx = lambda a: np.array(a)[..., 0] + 1j * np.array(a)[..., 1]
     X = [cp.Variable((m, m)) for _ in range(n + 1)]
     Y = [np.eye(m)] + [cp.Variable((m, m)) for _ in range(n)]
-    t = cp.Variable()
+    t = cp.Variable()  # τ = s² t (s = sref; 1: t itself)
+    sref = float(os.environ.get("LPV_ETA_REF_HZ", "0")) or 1.0
     cons = []
     t1 = time.time()
     for f, p2, p1 in zip(d["freqs_hz"], d["p2"], d["p1"]):
@@ -45,7 +55,8 @@ def main():
         # stability: [[U, γB*], [γB, γ²(Φ + Φ* − I)]] with Φ_c = I, γ = 1/‖I‖_F
         phi = Yz + nb * (Xz @ P2)
         gam = 1 / np.sqrt(m)
-        B = np.sqrt(2) * c * beta * nb * gam * cp.hstack([zi * Yz, Yz])
+        # τ = s² t, the δθ columns of B scaled by s (the Rust side's eta_ref_hz)
+        B = np.sqrt(2) * c * beta * nb * gam * cp.hstack([sref * zi * Yz, Yz])
         U = cp.bmat([[t * np.eye(m), np.zeros((m, m))], [np.zeros((m, m)), zeta**-2 * np.eye(m)]])
         L = gam**2 * (phi + cp.conj(phi).T - np.eye(m))
         F = cp.bmat([[U, cp.conj(B).T], [B, L]])
@@ -65,12 +76,20 @@ def main():
     Y1 = sum(Y)
     cons.append(0.5 * (X1 + X1.T) - g * 0.5 * (Y1 + Y1.T) >> 0)
     prob = cp.Problem(cp.Minimize(t), cons)
-    prob.solve(solver=cp.CLARABEL)
+    tol = float(os.environ.get("LPV_TOL", "1e-8"))
+    prob.solve(solver=cp.CLARABEL, tol_feas=tol, tol_gap_abs=tol, tol_gap_rel=tol)
     t_py = time.time() - t1
-    eta_py = prob.value ** -0.5
+    eta_py = (prob.value / sref**2) ** -0.5
     rel = abs(eta_py - rust["eta_hz"]) / rust["eta_hz"]
+    min_eig = min(float(np.linalg.eigvalsh(0.5 * (c.expr.value + c.expr.value.T)).min()) for c in cons)
+    ex = getattr(prob.solver_stats, "extra_stats", None)
+    py_res = {k: float(getattr(ex, k)) for k in ("r_prim", "r_dual", "obj_val", "obj_val_dual") if hasattr(ex, k)}
     print(json.dumps({"order": n, "freqs": len(d["freqs_hz"]), "eta_rust_hz": rust["eta_hz"], "eta_cvxpy_hz": eta_py,
                       "rel_diff": rel, "rust_s": rust["total_s"], "cvxpy_s": t_py, "cvxpy_status": prob.status,
+                      "cvxpy_min_lmi_eig": min_eig, "cvxpy_residuals": py_res, "tol": tol, "eta_ref_hz": sref,
+                      "rust_min_cone_eig": rust.get("min_cone_eig"), "rust_res_primal": rust.get("res_primal"),
+                      "rust_res_dual": rust.get("res_dual"), "rust_gap_rel": rust.get("gap_rel"),
+                      "rust_iterations": rust.get("iterations"), "rust_status": rust.get("status"),
                       "time_ratio_cvxpy_over_rust": t_py / rust["total_s"]}, indent=1))
     if rel > 1e-4:
         print(f"FAIL: η differs by {rel:.2e} relative (> 1e-4)")

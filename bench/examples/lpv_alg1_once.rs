@@ -2,7 +2,9 @@
 //! design on an FRF file, for scripts/bench-lpv-design.py: writes the exact
 //! scaled data it solved on (JSON) and prints η and the times.
 //! `cargo run --release -p bench --example lpv_alg1_once -- FRF.json ORDER N_BASE OUT.json [lifted|direct] [qdldl|faer]`
-//! (defaults: lifted, qdldl).
+//! (defaults: lifted, qdldl). Environment: `LPV_TOL` (clarabel tol_feas and
+//! tol_gap, default 1e-8), `LPV_ETA_REF_HZ` (the τ = η_ref² t scaling, default 0:
+//! unscaled), `LPV_COMPACT=1` (the compact rate-bounded LMI).
 
 use bench::design::mivida::load_data;
 use controllers::lpv::alg1::build_sdp;
@@ -29,6 +31,15 @@ fn main() -> anyhow::Result<()> {
         Some("faer") => KktSolver::Faer,
         Some(o) => anyhow::bail!("KKT solver {o}: expected qdldl or faer"),
     };
+    let env_f = |k: &str, d: f64| -> anyhow::Result<f64> {
+        match std::env::var(k) {
+            Ok(v) => Ok(v.parse()?),
+            Err(_) => Ok(d),
+        }
+    };
+    let tol = env_f("LPV_TOL", 1e-8)?;
+    let eta_ref_hz = env_f("LPV_ETA_REF_HZ", 0.0)?;
+    let compact_rate = std::env::var("LPV_COMPACT").is_ok_and(|v| v == "1");
     let order: usize = a[2].parse()?;
     let n_base: usize = a[3].parse()?;
     let (data, _) = load_data(std::path::Path::new(&a[1]), true)?;
@@ -63,6 +74,10 @@ fn main() -> anyhow::Result<()> {
             chordal: false,
             lifted,
             kkt,
+            tol_feas: tol,
+            tol_gap: tol,
+            eta_ref_hz,
+            compact_rate,
             ..SolveOptions::default()
         },
     };
@@ -75,7 +90,14 @@ fn main() -> anyhow::Result<()> {
     q[Layout::T] = 1.0;
     let sol = sdp.solve(&q, cfg.solve)?;
     let total_s = t0.elapsed().as_secs_f64();
-    let eta = sol.x[Layout::T].powf(-0.5);
+    let t = controllers::lpv::lmis::t_from_solver(
+        sol.x[Layout::T],
+        cfg.channel,
+        eta_ref_hz,
+        compact_rate,
+    );
+    let eta = t.powf(-0.5);
+    let chk = sdp.check(&sol.x);
     let cm = |m: &controllers::lpv::CMat| -> Vec<Vec<[f64; 2]>> {
         (0..m.nrows())
             .map(|i| {
@@ -90,7 +112,9 @@ fn main() -> anyhow::Result<()> {
         "w": cfg.w, "g_min": cfg.g_min, "c_per_hz": notch.c_per_hz(), "theta_bar": notch.theta_bar(),
         "freqs_hz": f, "p2": pts.iter().map(|p| cm(&p.p2)).collect::<Vec<_>>(),
         "p1": pts.iter().map(|p| cm(&p.p1)).collect::<Vec<_>>(),
-        "rust": {"eta_hz": eta, "t": sol.x[Layout::T], "status": sol.status, "iterations": sol.iterations,
+        "rust": {"eta_hz": eta, "t": t, "status": sol.status, "iterations": sol.iterations,
+                  "res_primal": sol.res_primal, "res_dual": sol.res_dual, "gap_abs": sol.gap_abs, "gap_rel": sol.gap_rel,
+                  "min_cone_eig": chk.min_psd_eig, "max_eq_residual": chk.max_eq_residual, "tol": tol, "eta_ref_hz": eta_ref_hz, "compact_rate": compact_rate,
                   "build_s": build_s, "solve_s": sol.solve_s, "total_s": total_s, "rows": sdp.rows(), "nnz": sdp.nnz(),
                   "variables": sdp.nvar(), "lifted": lifted, "kkt": kkt.name()},
     });

@@ -95,6 +95,25 @@ pub struct MividaDesignConfig {
     pub kkt_solver: String,
     /// Output saturation per channel, N.
     pub force_limit_n: f64,
+    /// clarabel's tol_feas, tol_gap_abs and tol_gap_rel (its default 1e-8).
+    #[serde(default = "default_tol")]
+    pub solver_tol: f64,
+    /// η_ref of Algorithm 1's first SDP, Hz (τ = η_ref² t, `SolveOptions::eta_ref_hz`);
+    /// later iterations use the previous η. 0 (default): unscaled, as before.
+    #[serde(default)]
+    pub eta_ref_hz: f64,
+    /// Run the no-rate baseline beside Algorithm 1, and the first two
+    /// certificates beside Algorithm 2, on two threads (they are independent).
+    #[serde(default)]
+    pub parallel: bool,
+    /// Algorithm 1's rate-bounded stability LMI in its exact compact form
+    /// (`SolveOptions::compact_rate`). Default false (the 6m-row form).
+    #[serde(default)]
+    pub compact_rate: bool,
+}
+
+fn default_tol() -> f64 {
+    1e-8
 }
 
 fn default_lifted() -> bool {
@@ -144,8 +163,16 @@ impl MividaDesignConfig {
             ("alg2_rel_tol", c.alg2_rel_tol),
             ("alg2_eta_max_hz", c.alg2_eta_max_hz),
             ("force_limit_n", c.force_limit_n),
+            ("solver_tol", c.solver_tol),
         ] {
             pos(n, v)?;
+        }
+        if !(c.eta_ref_hz.is_finite() && c.eta_ref_hz >= 0.0) {
+            return Err(cfg_err(
+                origin,
+                "eta_ref_hz",
+                format!("{} must be finite and ≥ 0", c.eta_ref_hz),
+            ));
         }
         if !c.w_db.is_finite() {
             return Err(cfg_err(origin, "w_db", "must be finite".into()));
@@ -232,6 +259,10 @@ impl MividaDesignConfig {
             } else {
                 KktSolver::Qdldl
             },
+            tol_feas: self.solver_tol,
+            tol_gap: self.solver_tol,
+            eta_ref_hz: self.eta_ref_hz,
+            compact_rate: self.compact_rate,
             ..SolveOptions::default()
         }
     }
@@ -496,33 +527,51 @@ pub fn run(
         ts_s: data.ts_s,
     };
     let dz = |e: lpv::LpvError| BenchError::Config(format!("design: {e}"));
-    log("no-rate baseline (ref. [17]) …");
-    let norate = algorithm1(
-        &data,
-        &notch,
-        &cfg.alg1(Channel::NoRate),
-        Some(&plant.ss),
-        None,
-        &mut log,
-    )
-    .map_err(dz)?;
+    let ch = Channel::RateBounded {
+        zeta_hz: cfg.zeta_hz,
+    };
+    let (cfg_nr, cfg_a1) = (cfg.alg1(Channel::NoRate), cfg.alg1(ch));
+    let (norate, alg1) = if cfg.parallel {
+        log("no-rate baseline (ref. [17]) and Algorithm 1 (rate-bounded), on two threads …");
+        let (data, notch, ss) = (&data, &notch, &plant.ss);
+        let (rn, ra) = std::thread::scope(|sc| {
+            let (tx, rx) = std::sync::mpsc::channel::<String>();
+            let tx2 = tx.clone();
+            let hn = sc.spawn(move || {
+                algorithm1(data, notch, &cfg_nr, Some(ss), None, |m| {
+                    let _ = tx.send(format!("[no-rate] {m}"));
+                })
+            });
+            let ha = sc.spawn(move || {
+                algorithm1(data, notch, &cfg_a1, Some(ss), None, |m| {
+                    let _ = tx2.send(format!("[alg1] {m}"));
+                })
+            });
+            for m in rx {
+                log(&m);
+            }
+            (hn.join(), ha.join())
+        });
+        let joined = |r: std::thread::Result<Result<Alg1Result, lpv::LpvError>>| match r {
+            Ok(v) => v.map_err(dz),
+            Err(_) => Err(BenchError::Config(
+                "design: a design thread panicked".into(),
+            )),
+        };
+        (joined(rn)?, joined(ra)?)
+    } else {
+        log("no-rate baseline (ref. [17]) …");
+        let norate =
+            algorithm1(&data, &notch, &cfg_nr, Some(&plant.ss), None, &mut log).map_err(dz)?;
+        log("Algorithm 1 (rate-bounded) …");
+        let alg1 =
+            algorithm1(&data, &notch, &cfg_a1, Some(&plant.ss), None, &mut log).map_err(dz)?;
+        (norate, alg1)
+    };
     log(&format!(
         "no-rate: η = {:.3} Hz ({})",
         norate.eta_hz, norate.stop_reason
     ));
-    let ch = Channel::RateBounded {
-        zeta_hz: cfg.zeta_hz,
-    };
-    log("Algorithm 1 (rate-bounded) …");
-    let alg1 = algorithm1(
-        &data,
-        &notch,
-        &cfg.alg1(ch),
-        Some(&plant.ss),
-        None,
-        &mut log,
-    )
-    .map_err(dz)?;
     log(&format!(
         "Algorithm 1: η = {:.3} Hz ({})",
         alg1.eta_hz, alg1.stop_reason
@@ -533,68 +582,99 @@ pub fn run(
             alg1.eta_hz
         )));
     }
-    let mut certs = Vec::new();
-    certs.push(run_cert(
-        "norate",
-        cfg,
-        &notch,
-        &plant,
-        &data,
-        &norate.k,
-        &Multiplier::alg1(3, norate.eta_hz, Channel::NoRate),
-        Channel::NoRate,
-        &norate.grid_hz,
-    )?);
-    certs.push(run_cert(
-        "alg1",
-        cfg,
-        &notch,
-        &plant,
-        &data,
-        &alg1.k,
-        &Multiplier::alg1(3, alg1.eta_hz, ch),
-        ch,
-        &alg1.grid_hz,
-    )?);
-    log("Algorithm 2 (full multiplier, K fixed) …");
-    let pts = data.points(&alg1.grid_hz);
-    let omegas: Vec<f64> = pts.iter().map(|p| p.omega).collect();
-    let p2s: Vec<lpv::CMat> = pts.iter().map(|p| p.p2.clone()).collect();
-    let a2cfg = Alg2Config {
-        channel: ch,
-        rel_tol: cfg.alg2_rel_tol,
-        eta_max_hz: cfg.alg2_eta_max_hz,
-        min_margin: 1e-7,
-        solve: cfg.solve(),
-    };
-    let alg2 = match algorithm2(
-        &notch,
-        &omegas,
-        &p2s,
-        &alg1.k_scaled,
-        alg1.eta_hz,
-        &a2cfg,
-        &mut log,
-    ) {
-        Ok(r) => {
-            log(&format!("Algorithm 2: η = {:.3} Hz", r.eta_hz));
-            certs.push(run_cert(
-                "alg2",
+    let first_certs = || -> Result<Vec<Certified>, BenchError> {
+        Ok(vec![
+            run_cert(
+                "norate",
+                cfg,
+                &notch,
+                &plant,
+                &data,
+                &norate.k,
+                &Multiplier::alg1(3, norate.eta_hz, Channel::NoRate),
+                Channel::NoRate,
+                &norate.grid_hz,
+            )?,
+            run_cert(
+                "alg1",
                 cfg,
                 &notch,
                 &plant,
                 &data,
                 &alg1.k,
-                &r.multiplier,
+                &Multiplier::alg1(3, alg1.eta_hz, ch),
                 ch,
                 &alg1.grid_hz,
-            )?);
-            Some((r.eta_hz, r.multiplier, r.steps))
+            )?,
+        ])
+    };
+    let alg2_part = |log: &mut dyn FnMut(&str)| -> Result<_, BenchError> {
+        log("Algorithm 2 (full multiplier, K fixed) …");
+        let pts = data.points(&alg1.grid_hz);
+        let omegas: Vec<f64> = pts.iter().map(|p| p.omega).collect();
+        let p2s: Vec<lpv::CMat> = pts.iter().map(|p| p.p2.clone()).collect();
+        let a2cfg = Alg2Config {
+            channel: ch,
+            rel_tol: cfg.alg2_rel_tol,
+            eta_max_hz: cfg.alg2_eta_max_hz,
+            min_margin: 1e-7,
+            solve: cfg.solve(),
+        };
+        Ok(
+            match algorithm2(
+                &notch,
+                &omegas,
+                &p2s,
+                &alg1.k_scaled,
+                alg1.eta_hz,
+                &a2cfg,
+                &mut *log,
+            ) {
+                Ok(r) => {
+                    log(&format!("Algorithm 2: η = {:.3} Hz", r.eta_hz));
+                    let c = run_cert(
+                        "alg2",
+                        cfg,
+                        &notch,
+                        &plant,
+                        &data,
+                        &alg1.k,
+                        &r.multiplier,
+                        ch,
+                        &alg1.grid_hz,
+                    )?;
+                    Some(((r.eta_hz, r.multiplier, r.steps), c))
+                }
+                Err(e) => {
+                    log(&format!("Algorithm 2 failed: {e}"));
+                    None
+                }
+            },
+        )
+    };
+    let (first, second) = if cfg.parallel {
+        std::thread::scope(|sc| {
+            let h = sc.spawn(first_certs);
+            let second = alg2_part(&mut log);
+            let first = match h.join() {
+                Ok(v) => v,
+                Err(_) => Err(BenchError::Config(
+                    "design: the certificate thread panicked".into(),
+                )),
+            };
+            (first, second)
+        })
+    } else {
+        let first = first_certs();
+        (first, alg2_part(&mut log))
+    };
+    let mut certs = first?;
+    let alg2 = match second? {
+        Some((a, c)) => {
+            certs.push(c);
+            Some(a)
         }
-        Err(e) => {
-            log(&format!("Algorithm 2 failed: {e}"));
-            None
-        }
+        None => None,
     };
     for c in &certs {
         log(&format!(

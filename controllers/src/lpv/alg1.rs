@@ -11,8 +11,8 @@
 use super::closed_loop::DiscreteStateSpace;
 use super::grid::{design_grid, refine, GridConfig};
 use super::lmis::{
-    performance_lmi, performance_violation, stability_lmi, stability_violation, Channel,
-    LocalLayout, Param,
+    performance_lmi, performance_violation, stability_lmi, stability_violation, t_from_solver,
+    Channel, LocalLayout, Param,
 };
 use super::poly::Layout;
 use super::sdp::{Sdp, SolveOptions};
@@ -123,7 +123,16 @@ pub fn build_sdp(
         } else {
             Param::Coefficients
         };
-        let s = stability_lmi(l, notch, fp, kc, cfg.channel, param);
+        let s = stability_lmi(
+            l,
+            notch,
+            fp,
+            kc,
+            cfg.channel,
+            param,
+            cfg.solve.eta_ref_hz,
+            cfg.solve.compact_rate,
+        );
         sdp.add_herm_lmi(&s.f0, &s.fj);
         if cfg.w > 0.0 {
             if let Some(p) = performance_lmi(l, notch, fp, kc, cfg.w, param) {
@@ -224,13 +233,20 @@ pub fn algorithm1(
         let mut g = grid.clone();
         let mut solve_s = 0.0;
         let mut last = None;
+        // τ = η_ref² t (lmis::stability_lmi): the previous iterate's η from
+        // iteration 2 on, so that τ ≈ 1 at the optimum (only when scaling is
+        // on: η_ref = 0 keeps every SDP unscaled).
+        let mut icfg = cfg.clone();
+        if let (Some(prev), true) = (iterations.last(), cfg.solve.eta_ref_hz > 0.0) {
+            icfg.solve.eta_ref_hz = prev.eta_hz;
+        }
         for r in 0..=cfg.max_refinements {
             let pts = data.points(&g);
-            let sdp = build_sdp(&l, notch, &pts, &kc, cfg);
+            let sdp = build_sdp(&l, notch, &pts, &kc, &icfg);
             sdp_size = (sdp.rows(), sdp.nnz());
             let mut q = vec![0.0; sdp.nvar()];
             q[Layout::T] = 1.0;
-            let sol = match sdp.solve(&q, cfg.solve) {
+            let sol = match sdp.solve(&q, icfg.solve) {
                 Ok(s) => s,
                 Err(e) => {
                     last = None;
@@ -239,19 +255,31 @@ pub fn algorithm1(
                 }
             };
             solve_s += sol.solve_s;
-            let t = sol.x[Layout::T].max(1e-300);
+            let chk = sdp.check(&sol.x);
+            let t = t_from_solver(
+                sol.x[Layout::T],
+                cfg.channel,
+                icfg.solve.eta_ref_hz,
+                icfg.solve.compact_rate,
+            )
+            .max(1e-300);
             let k = l.controller(&sol.x);
             let fine = refine(&g, cfg.fine_factor, lo, hi);
             let v = violations(notch, &data.points(&fine), &k, cfg, t);
             let ws = v.iter().fold(f64::NEG_INFINITY, |a, x| a.max(x.0));
             let wp = v.iter().fold(f64::NEG_INFINITY, |a, x| a.max(x.1));
             progress(&format!(
-                "iteration {it} round {r}: η = {:.4} Hz ({}, {} it, {:.1} s, {} freqs), fine-grid violation stab {ws:.2e} perf {wp:.2e}",
+                "iteration {it} round {r}: η = {:.4} Hz ({}, {} it, {:.1} s, {} freqs, res p/d {:.1e}/{:.1e}, gap {:.1e}, min cone eig {:.1e}, retries {}), fine-grid violation stab {ws:.2e} perf {wp:.2e}",
                 t.powf(-0.5),
                 sol.status,
                 sol.iterations,
                 sol.solve_s,
-                g.len()
+                g.len(),
+                sol.res_primal,
+                sol.res_dual,
+                sol.gap_rel,
+                chk.min_psd_eig,
+                sol.retries
             ));
             let add = violators(&fine, &v, cfg.violation_tol, cfg.add_per_refinement);
             let radius = match plant {
@@ -358,7 +386,13 @@ mod tests {
         let order = 3;
         let l = Layout { m: 3, n: order };
         let mut eta = Vec::new();
-        for lifted in [false, true] {
+        // Direct, lifted, and lifted with τ = η_ref² t (η_ref = 2 Hz).
+        for (lifted, eta_ref_hz, compact_rate) in [
+            (false, 0.0, false),
+            (true, 0.0, false),
+            (true, 2.0, false),
+            (true, 2.0, true),
+        ] {
             let cfg = Alg1Config {
                 order,
                 channel: Channel::RateBounded { zeta_hz: 1.0 },
@@ -374,6 +408,8 @@ mod tests {
                 solve: SolveOptions {
                     chordal: false,
                     lifted,
+                    eta_ref_hz,
+                    compact_rate,
                     ..SolveOptions::default()
                 },
             };
@@ -381,7 +417,12 @@ mod tests {
             let mut q = vec![0.0; sdp.nvar()];
             q[Layout::T] = 1.0;
             let sol = sdp.solve(&q, cfg.solve).unwrap();
-            let t = sol.x[Layout::T];
+            let chk = sdp.check(&sol.x);
+            assert!(
+                chk.min_psd_eig > -1e-7 && chk.max_eq_residual < 1e-7,
+                "lifted {lifted}, η_ref {eta_ref_hz}: {chk:?}"
+            );
+            let t = t_from_solver(sol.x[Layout::T], cfg.channel, eta_ref_hz, compact_rate);
             // The controller must meet its own linearised LMIs (K_c = 0: exact
             // violations are bounded by the linearised ones): check the exact
             // stability condition on the design grid at the returned t.
@@ -392,12 +433,13 @@ mod tests {
             assert!(worst < 1e-5, "lifted {lifted}: exact violation {worst}");
             eta.push(t.powf(-0.5));
         }
-        let rel = (eta[0] - eta[1]).abs() / eta[0];
-        assert!(
-            rel < 1e-5,
-            "η direct {} vs lifted {}: {rel:.2e}",
-            eta[0],
-            eta[1]
-        );
+        for (name, e) in [
+            ("lifted", eta[1]),
+            ("lifted, scaled", eta[2]),
+            ("lifted, scaled, compact", eta[3]),
+        ] {
+            let rel = (eta[0] - e).abs() / eta[0];
+            assert!(rel < 1e-5, "η direct {} vs {name} {e}: {rel:.2e}", eta[0]);
+        }
     }
 }

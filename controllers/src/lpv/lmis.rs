@@ -231,7 +231,19 @@ pub fn phi_c(kc: &Controller, fp: &FreqPoint, nb: C64) -> CMat {
     kc.y_at(fp.omega) + kc.x_at(fp.omega) * &fp.p2 * nb
 }
 
-/// The stability LMI at one frequency (rate-bounded or no-rate).
+/// The stability LMI at one frequency (rate-bounded or no-rate), in the
+/// variable τ = s² t (column [`Layout::T`]), s = `eta_ref_hz` (≤ 0: s = 1):
+/// the δθ rows and columns congruence-scaled by s, so the top-left block is
+/// τ I and B's δθ columns are s·B₁ (same feasible set; t = τ / s²).
+///
+/// `compact` (rate-bounded only): the exact 2m-size form. With
+/// B = k Y [z⁻¹I, I] and U = diag(tI, ζ⁻²I), B U⁻¹ B* = |k|²(t⁻¹ + ζ²) Y Y*
+/// (|z⁻¹| = 1), so by two Schur complements [[U, B*], [B, L]] ⪰ 0 ⟺
+/// [[σI, (kY)*], [kY, L]] ⪰ 0 with σ = (t⁻¹ + ζ²)⁻¹, increasing in t: the
+/// solver's variable is then τ = s²σ ([`t_from_solver`]), the cone 4m
+/// instead of 6m real rows (78 instead of 171 svec rows at m = 3, the KKT
+/// block ≈ 10× cheaper to factor), and the minimiser the same.
+#[allow(clippy::too_many_arguments)]
 pub fn stability_lmi(
     l: &Layout,
     notch: &Notch,
@@ -239,7 +251,16 @@ pub fn stability_lmi(
     kc: &Controller,
     ch: Channel,
     param: Param,
+    eta_ref_hz: f64,
+    compact: bool,
 ) -> HermLmi {
+    let sref = if eta_ref_hz > 0.0 { eta_ref_hz } else { 1.0 };
+    // The compact rate-bounded LMI has the no-rate shape with the rate gain √2cβ.
+    let (ch, gain) = match ch {
+        Channel::RateBounded { .. } if compact => (Channel::NoRate, std::f64::consts::SQRT_2),
+        Channel::NoRate => (ch, 1.0),
+        Channel::RateBounded { .. } => (ch, 1.0),
+    };
     let m = l.m;
     let nb = notch.n_bar_at(fp.omega);
     let phic = phi_c(kc, fp, nb);
@@ -251,17 +272,18 @@ pub fn stability_lmi(
     // B(Y) = s·N̄·Y·[z⁻¹I, I] (rate) or s·N̄·Y (no rate), times γ.
     let (s, nq) = match ch {
         Channel::RateBounded { .. } => (std::f64::consts::SQRT_2 * cb, 2 * m),
-        Channel::NoRate => (cb, m),
+        Channel::NoRate => (cb * gain, m),
     };
     let bmap = |y: &CMat| -> CMat {
         let mut b = CMat::zeros(m, nq);
         let k = nb * (s * g);
         match ch {
             Channel::RateBounded { .. } => {
-                b.view_mut((0, 0), (m, m)).copy_from(&(y * (k * zi1)));
+                b.view_mut((0, 0), (m, m))
+                    .copy_from(&(y * (k * zi1 * sref)));
                 b.view_mut((0, m), (m, m)).copy_from(&(y * k));
             }
-            Channel::NoRate => b.copy_from(&(y * k)),
+            Channel::NoRate => b.copy_from(&(y * (k * sref))),
         }
         b
     };
@@ -287,6 +309,25 @@ pub fn stability_lmi(
         fj.push((j, blocks(&zero_top, &off, &dl)));
     }
     HermLmi { f0, fj }
+}
+
+/// t = η⁻² from the solver's variable τ at column [`Layout::T`] of
+/// [`stability_lmi`] (scaling s = `eta_ref_hz`, ≤ 0: 1; `compact`: τ = s²σ,
+/// t = σ / (1 − ζ²σ), infinite when σ ≥ ζ⁻², i.e. no η > 0 certified).
+pub fn t_from_solver(tau: f64, ch: Channel, eta_ref_hz: f64, compact: bool) -> f64 {
+    let sref = if eta_ref_hz > 0.0 { eta_ref_hz } else { 1.0 };
+    let v = tau / (sref * sref);
+    match ch {
+        Channel::RateBounded { zeta_hz } if compact => {
+            let d = 1.0 - zeta_hz * zeta_hz * v;
+            if d > 0.0 {
+                v / d
+            } else {
+                f64::INFINITY
+            }
+        }
+        _ => v,
+    }
 }
 
 /// The performance LMI at one frequency, weight W (linear, e.g. 10^(−10/20)).

@@ -33,8 +33,28 @@ pub struct SdpSolution {
     pub status: String,
     /// Interior-point iterations.
     pub iterations: u32,
-    /// Solver wall time, s.
+    /// Solver wall time, s (the last attempt).
     pub solve_s: f64,
+    /// clarabel's scaled primal residual ‖Ax + s − b‖ / max(1, ‖b‖ + ‖x‖ + ‖s‖).
+    pub res_primal: f64,
+    /// clarabel's scaled dual residual.
+    pub res_dual: f64,
+    /// Absolute and relative duality gap |qᵀx − dual objective|.
+    pub gap_abs: f64,
+    /// Relative duality gap.
+    pub gap_rel: f64,
+    /// Attempts that failed before this one (numerical retries, [`Sdp::solve`]).
+    pub retries: u32,
+}
+
+/// Independent check of a primal point against the constraints as built
+/// (not clarabel's scaled residuals): the slack F(x) = b − Ax of every cone.
+#[derive(Debug, Clone, Copy)]
+pub struct PrimalCheck {
+    /// Smallest eigenvalue of F(x) over the PSD cones (≥ 0: feasible).
+    pub min_psd_eig: f64,
+    /// Largest |b − Ax| over the equality rows.
+    pub max_eq_residual: f64,
 }
 
 /// Solver options.
@@ -53,6 +73,20 @@ pub struct SolveOptions {
     pub lifted: bool,
     /// clarabel's sparse LDLᵀ for the KKT system.
     pub kkt: KktSolver,
+    /// clarabel's `tol_feas` (its default 1e-8): the primal and dual residuals
+    /// are relative to ‖x‖, so an absolute LMI error of tol_feas·‖x‖ is accepted.
+    pub tol_feas: f64,
+    /// clarabel's `tol_gap_abs` and `tol_gap_rel` (default 1e-8).
+    pub tol_gap: f64,
+    /// η_ref, Hz: Algorithm 1's solver variable is τ = η_ref² t (t = η⁻²) and
+    /// the δθ rows of the stability LMI are congruence-scaled by η_ref, so
+    /// that the t block and the objective are O(1) at the optimum instead of
+    /// ≈ 5e-3 beside the ζ⁻² block (same feasible set). 0: unscaled (τ = t).
+    /// Algorithm 1 replaces it by the previous iterate's η from iteration 2.
+    pub eta_ref_hz: f64,
+    /// Algorithm 1's rate-bounded stability LMI in its exact compact form
+    /// (cone 4m instead of 6m real rows, [`super::lmis::stability_lmi`]).
+    pub compact_rate: bool,
 }
 
 /// clarabel's direct KKT solver (`direct_solve_method`).
@@ -85,6 +119,10 @@ impl Default for SolveOptions {
             threads: 0,
             lifted: true,
             kkt: KktSolver::Qdldl,
+            tol_feas: 1e-8,
+            tol_gap: 1e-8,
+            eta_ref_hz: 0.0,
+            compact_rate: false,
         }
     }
 }
@@ -231,10 +269,95 @@ impl Sdp {
         self.cones.push(SupportedConeT::NonnegativeConeT(1));
     }
 
+    /// The slack F(x) = b − Ax checked cone by cone: smallest eigenvalue of
+    /// every PSD cone and the largest equality residual.
+    pub fn check(&self, x: &[f64]) -> PrimalCheck {
+        let mut r = self.b.clone();
+        for ((&i, &j), &v) in self.ii.iter().zip(&self.jj).zip(&self.vv) {
+            if let Some(xj) = x.get(j) {
+                r[i] -= v * xj;
+            }
+        }
+        let mut out = PrimalCheck {
+            min_psd_eig: f64::INFINITY,
+            max_eq_residual: 0.0,
+        };
+        let mut r0 = 0;
+        for c in &self.cones {
+            match c {
+                SupportedConeT::PSDTriangleConeT(n) => {
+                    let n = *n;
+                    let len = n * (n + 1) / 2;
+                    let mut m = DMatrix::<f64>::zeros(n, n);
+                    let mut k = r0;
+                    for col in 0..n {
+                        for row in 0..=col {
+                            let v = if row == col {
+                                r[k]
+                            } else {
+                                r[k] / std::f64::consts::SQRT_2
+                            };
+                            m[(row, col)] = v;
+                            m[(col, row)] = v;
+                            k += 1;
+                        }
+                    }
+                    let e = m
+                        .symmetric_eigenvalues()
+                        .iter()
+                        .fold(f64::INFINITY, |a, &b| a.min(b));
+                    out.min_psd_eig = out.min_psd_eig.min(e);
+                    r0 += len;
+                }
+                SupportedConeT::ZeroConeT(n) => {
+                    for v in &r[r0..r0 + n] {
+                        out.max_eq_residual = out.max_eq_residual.max(v.abs());
+                    }
+                    r0 += n;
+                }
+                SupportedConeT::NonnegativeConeT(n) => {
+                    for v in &r[r0..r0 + n] {
+                        out.min_psd_eig = out.min_psd_eig.min(*v);
+                    }
+                    r0 += n;
+                }
+                _ => {}
+            }
+        }
+        out
+    }
+
     /// min qᵀx. Accepts `Solved` and `AlmostSolved`; every other status
     /// (infeasible, NumericalError, InsufficientProgress, MaxIterations) is an
     /// error: clarabel often reports an infeasible SDP as NumericalError.
+    /// A NumericalError or InsufficientProgress is retried once with 100×
+    /// clarabel's static KKT regularisation and 50 equilibration passes
+    /// (the order-40 no-rate design around K_c ≠ 0 failed at its first
+    /// interior-point step with the defaults).
     pub fn solve(&self, q: &[f64], opt: SolveOptions) -> Result<SdpSolution, LpvError> {
+        let mut retries = 0;
+        loop {
+            match self.solve_once(q, opt, retries > 0) {
+                Ok(mut s) => {
+                    s.retries = retries;
+                    return Ok(s);
+                }
+                Err((e, retry)) => {
+                    if !retry || retries > 0 {
+                        return Err(e);
+                    }
+                    retries += 1;
+                }
+            }
+        }
+    }
+
+    fn solve_once(
+        &self,
+        q: &[f64],
+        opt: SolveOptions,
+        robust: bool,
+    ) -> Result<SdpSolution, (LpvError, bool)> {
         let n = self.nvar;
         let m = self.b.len();
         let a =
@@ -246,23 +369,43 @@ impl Sdp {
             .chordal_decomposition_enable(opt.chordal)
             .max_threads(opt.threads)
             .direct_solve_method(opt.kkt.name().to_string())
+            .tol_feas(opt.tol_feas)
+            .tol_gap_abs(opt.tol_gap)
+            .tol_gap_rel(opt.tol_gap)
+            .static_regularization_constant(if robust { 1e-6 } else { 1e-8 })
+            .equilibrate_max_iter(if robust { 50 } else { 10 })
             .build()
-            .map_err(|e| LpvError::Solver(format!("settings: {e}")))?;
+            .map_err(|e| (LpvError::Solver(format!("settings: {e}")), false))?;
         let mut s = DefaultSolver::new(&p, q, &a, &self.b, &self.cones, settings)
-            .map_err(|e| LpvError::Solver(format!("setup: {e}")))?;
+            .map_err(|e| (LpvError::Solver(format!("setup: {e}")), false))?;
         s.solve();
         let st = s.solution.status;
+        let info = &s.info;
         match st {
             SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(SdpSolution {
                 x: s.solution.x.clone(),
                 status: format!("{st:?}"),
                 iterations: s.solution.iterations,
                 solve_s: s.solution.solve_time,
+                res_primal: info.res_primal,
+                res_dual: info.res_dual,
+                gap_abs: info.gap_abs,
+                gap_rel: info.gap_rel,
+                retries: 0,
             }),
-            other => Err(LpvError::Solver(format!(
-                "clarabel status {other:?} after {} iterations ({} rows, {} variables): infeasible or failed",
-                s.solution.iterations, m, n
-            ))),
+            other => Err((
+                LpvError::Solver(format!(
+                    "clarabel status {other:?} after {} iterations ({} rows, {} variables{}): infeasible or failed",
+                    s.solution.iterations,
+                    m,
+                    n,
+                    if robust { ", retried with 100× regularisation" } else { "" }
+                )),
+                matches!(
+                    other,
+                    SolverStatus::NumericalError | SolverStatus::InsufficientProgress
+                ),
+            )),
         }
     }
 }
@@ -303,5 +446,10 @@ mod tests {
         let sol = sdp.solve(&[1.0], SolveOptions::default()).unwrap();
         let want = 1.5 + (0.25f64 + 1.0).sqrt();
         assert!((sol.x[0] - want).abs() < 1e-6, "{} vs {want}", sol.x[0]);
+        // The independent check: the LMI is active at the optimum (λmin ≈ 0)
+        // and violated by exactly 0.1 at t = λmax − 0.1.
+        assert!(sdp.check(&sol.x).min_psd_eig.abs() < 1e-6);
+        let low = sdp.check(&[want - 0.1]).min_psd_eig;
+        assert!((low + 0.1).abs() < 1e-9, "{low}");
     }
 }
