@@ -446,6 +446,20 @@ pub struct MividaDesign {
     pub summary: Value,
 }
 
+/// User + system CPU time of this process so far (all threads), s: on a
+/// machine shared with other jobs the wall time says little about the design.
+pub fn cpu_s() -> f64 {
+    // SAFETY: getrusage writes into the zeroed struct we own.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let r = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    if r == 0 {
+        let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+        tv(ru.ru_utime) + tv(ru.ru_stime)
+    } else {
+        f64::NAN
+    }
+}
+
 /// Peak resident set size of this process, MB (getrusage ru_maxrss, kB on Linux).
 pub fn peak_rss_mb() -> f64 {
     // SAFETY: getrusage writes into the zeroed struct we own.
@@ -729,6 +743,7 @@ pub fn run(
             "certificate_frozen_worst_radius": fc.and_then(|c| c.frozen.as_ref().map(|f| f.worst_radius)),
             "certificate_n_freqs": fc.map(|c| c.n_freqs),
             "wall_s": wall_s,
+            "cpu_s": cpu_s(),
             "peak_rss_mb": peak,
         },
         "certificates": certs.iter().map(|c| json!({
