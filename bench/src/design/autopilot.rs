@@ -394,13 +394,16 @@ fn step_figures(pd: &PointDesign, window_s: f64, band: f64, tail_from_s: f64) ->
     }
 }
 
-/// Design one point.
-pub fn design_point(
+/// The linearised airframe at (α_design, M = w.mach), its shaped plant and
+/// the state command N_x per g of η: everything of a point but the
+/// controller (what the run-time plant table needs, without the synthesis,
+/// margins and step of [`design_point`], which dominated the start-up).
+pub fn plant_point(
     model: &AirframeModel,
     params: &MissileParams,
     cfg: &AutopilotDesignConfig,
     w: &PointWeights,
-) -> Result<PointDesign, BenchError> {
+) -> Result<(LinearAirframe, StateSpace, DMatrix<f64>), BenchError> {
     let plant = model.linearise(
         cfg.alpha_rad,
         w.mach,
@@ -409,8 +412,6 @@ pub fn design_point(
         params.imu.x_a_m,
     );
     let shaped = shaped_plant(&plant, w);
-    let ncf = ncfsyn(&shaped, cfg.gamma_factor)
-        .map_err(|e| BenchError::Config(format!("design point {}: {e}", w.name)))?;
     // N_x: steady state of the shaped plant with η = 1 and u_s = 0:
     // the airframe's steady state per unit fin command u, ξ = u/(k z), and
     // the washout state settled on q (x_w = q).
@@ -426,6 +427,19 @@ pub fn design_point(
     n_x.view_mut((0, 0), (n, 1)).copy_from(&(&x_per_u * u_ss));
     n_x[(n, 0)] = u_ss / (w.k * w.z_radps);
     n_x[(n + 1, 0)] = (plant.c.row(1) * &x_per_u)[(0, 0)] * u_ss;
+    Ok((plant, shaped, n_x))
+}
+
+/// Design one point.
+pub fn design_point(
+    model: &AirframeModel,
+    params: &MissileParams,
+    cfg: &AutopilotDesignConfig,
+    w: &PointWeights,
+) -> Result<PointDesign, BenchError> {
+    let (plant, shaped, n_x) = plant_point(model, params, cfg, w)?;
+    let ncf = ncfsyn(&shaped, cfg.gamma_factor)
+        .map_err(|e| BenchError::Config(format!("design point {}: {e}", w.name)))?;
     let kss = ncf.controller(&shaped);
     let mut l = shaped
         .then(&kss)
@@ -699,16 +713,16 @@ pub fn tables(
     for i in 0..=n {
         let m = (m0 + i as f64 * grid_step).min(m1);
         let w = weights_at(&cfg.points, m);
-        let d = design_point(&model, &params, cfg, &w)?;
+        let (lin, shaped, n_x) = plant_point(&model, &params, cfg, &w)?;
         plant.push(PlantNode {
             mach: m,
-            a: to_s(&d.shaped.a),
-            b: VecS::from_fn(|i, _| d.shaped.b[(i, 0)]),
-            c: MatYS::from_fn(|i, j| d.shaped.c[(i, j)]),
-            n_x: VecS::from_fn(|i, _| d.n_x[(i, 0)]),
-            eta0_g: d.plant.eta0_g,
-            q0_radps: d.plant.q0_radps,
-            delta0_rad: d.plant.delta0_rad,
+            a: to_s(&shaped.a),
+            b: VecS::from_fn(|i, _| shaped.b[(i, 0)]),
+            c: MatYS::from_fn(|i, j| shaped.c[(i, j)]),
+            n_x: VecS::from_fn(|i, _| n_x[(i, 0)]),
+            eta0_g: lin.eta0_g,
+            q0_radps: lin.q0_radps,
+            delta0_rad: lin.delta0_rad,
             k: w.k,
             z_radps: w.z_radps,
             w_q: w.w_q,
