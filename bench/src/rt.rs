@@ -27,15 +27,11 @@ pub fn setup_current_thread(priority: i32) -> RtReport {
         ..Default::default()
     };
     // SAFETY: plain syscalls on the calling process/thread with valid arguments.
+    // SCHED_FIFO first: mlockall faults in the whole process (≈ 85 ms for the
+    // 96 MB bench binary, measured with perf on the loaded 2-core VM), and under
+    // SCHED_OTHER on a busy host that start-up stretched past the run's t = 0
+    // (the emulators then answered nothing for the first 16 ms: an alarm).
     unsafe {
-        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 {
-            r.mlockall = true;
-        } else {
-            r.warnings.push(format!(
-                "mlockall failed ({}): page faults may delay the cycle (needs CAP_IPC_LOCK or a memlock ulimit)",
-                std::io::Error::last_os_error()
-            ));
-        }
         let param = libc::sched_param {
             sched_priority: priority,
         };
@@ -45,6 +41,14 @@ pub fn setup_current_thread(priority: i32) -> RtReport {
             r.warnings.push(format!(
                 "SCHED_FIFO priority {priority} refused: the cycle runs under SCHED_OTHER \
                  (needs CAP_SYS_NICE or an rtprio ulimit); timing figures are then best effort"
+            ));
+        }
+        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 {
+            r.mlockall = true;
+        } else {
+            r.warnings.push(format!(
+                "mlockall failed ({}): page faults may delay the cycle (needs CAP_IPC_LOCK or a memlock ulimit)",
+                std::io::Error::last_os_error()
             ));
         }
     }

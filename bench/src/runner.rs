@@ -215,6 +215,14 @@ pub fn fault_item(
 /// the receive loop also stops at the window's deadline.
 pub const MAX_RX_FRAMES_PER_CYCLE: u32 = 512;
 
+/// After the last cycle, the controller drains its port into the record until
+/// the bus has been quiet this many periods.
+pub const END_DRAIN_QUIET_PERIODS: u64 = 20;
+
+/// ... and for at most this many periods after the last cycle's extra period
+/// (a flooding node cannot hold the stop).
+pub const END_DRAIN_MAX_PERIODS: u64 = 250;
+
 /// The controller side, fully prepared before its first cycle.
 pub struct ControllerSide {
     /// The bus port, behind the fault layer (no faults: a pass-through).
@@ -285,8 +293,9 @@ pub struct ControllerReport {
     /// Alarms raised (transitions into the alarm state).
     pub alarms: u64,
     /// Cycles without fresh sensors in which the controller itself woke too
-    /// late for a whole receive window and whose answers came in by the next
-    /// cycle's drain: not counted toward the sensor timeout.
+    /// late for a whole receive window and whose answers came in within that
+    /// window measured from its SYNC (awaited at the next cycle's drain): not
+    /// counted toward the sensor timeout.
     pub controller_late_cycles: u64,
     /// Frames dropped by the recorder ring on this side.
     pub record_dropped: u64,
@@ -412,7 +421,9 @@ impl ControllerSide {
         let mut stats = crate::cycle_log::CycleStats::new();
         let mut outbox = Outbox::new();
         let mut sensors = SensorWatch::default();
-        let mut pending_late = false;
+        // End of the full receive window (its SYNC + `window_ns`) of a cycle
+        // whose window the controller's own lateness cut short; 0: none pending.
+        let mut pending_window_end = 0u64;
         let mut controller_late_cycles = 0u64;
         // Latest close of the receive window after the deadline: half of the
         // nominal slack after the window stays for the law and the commands.
@@ -480,9 +491,39 @@ impl ControllerSide {
             }
 
             // The previous cycle's judgement, deferred (its window was cut short
-            // by the controller's own lateness): did its answers come in since?
-            if pending_late {
-                pending_late = false;
+            // by the controller's own lateness): did its answers come in within
+            // its full window, measured from its SYNC in real time? A controller
+            // catching up runs cycles back to back, microseconds apart, so the
+            // answers to the last SYNC cannot be in yet at this drain: wait for
+            // them up to that window's end (bounded by `window_ns`, by the frame
+            // budget, and only while the previous cycle's set is incomplete).
+            // The devices then get the time a device on a real bus has, however
+            // late the controller is (a paused VM, a starved guest), and a real
+            // sensor fault still counts one stale cycle per cycle.
+            if pending_window_end > 0 {
+                while !self.drivers.iter().all(|d| d.cycle_complete()) && budget > 0 {
+                    match self.bus.recv_until(pending_window_end) {
+                        Ok(Some(rx)) => {
+                            budget -= 1;
+                            frames_late = frames_late.saturating_add(1);
+                            frames_lost = frames_lost.saturating_add(self.dispatch(
+                                &rx,
+                                &route,
+                                &mut e2e_bad,
+                                &state_offset,
+                                &mut state,
+                            ));
+                        }
+                        Ok(None) => break,
+                        Err(_) => {
+                            self.live.bad_frames.fetch_add(1, Ordering::Relaxed);
+                            if self.bus.now_ns() >= pending_window_end {
+                                break;
+                            }
+                        }
+                    }
+                }
+                pending_window_end = 0;
                 let arrived = self.drivers.iter().all(|d| d.cycle_complete());
                 if arrived {
                     controller_late_cycles += 1;
@@ -565,11 +606,12 @@ impl ControllerSide {
             // at the next cycle's drain. If the answers to its SYNC came in by
             // then, the sensors were alive (counted in `controller_late_cycles`,
             // the cycle is already a late or missed one); if not, it counts as a
-            // stale cycle, one cycle later. So a real sensor fault still alarms
+            // stale cycle, one cycle later (the next drain waits for the rest of
+            // its full window when it is not over yet). So a real sensor fault still alarms
             // after `sensor_timeout_cycles` cycles, a controller that is late in
             // every cycle included (at most one cycle later).
             if !fresh && short_window {
-                pending_late = true;
+                pending_window_end = sync_out.saturating_add(self.window_ns);
             } else {
                 self.judge_sensors(fresh, &mut sensors);
             }
@@ -675,6 +717,10 @@ impl ControllerSide {
         // The devices' answers to the last SYNC arrive in it: recorded, as every
         // frame that crosses the bus is (on a wall-clock bus they would
         // otherwise be missing from the record beside an outside capture).
+        // Then whatever is still queued for the controller (a controller that
+        // fell behind, as a starved guest does, leaves answers in its socket):
+        // drained into the record until the bus has been quiet for
+        // `END_DRAIN_QUIET_PERIODS` periods, at most `END_DRAIN_MAX_PERIODS`.
         let t_end = self.bus.now_ns() + self.period_ns;
         {
             let mut bus = RecordingBus {
@@ -684,6 +730,19 @@ impl ControllerSide {
                 bus_index: self.bus_index,
             };
             while let Ok(Some(_)) = bus.recv_until(t_end) {}
+            let hard_end = t_end + END_DRAIN_MAX_PERIODS * self.period_ns;
+            loop {
+                let now = bus.now_ns();
+                if now >= hard_end {
+                    break;
+                }
+                let quiet_end = (now + END_DRAIN_QUIET_PERIODS * self.period_ns).min(hard_end);
+                match bus.recv_until(quiet_end) {
+                    Ok(Some(_)) => {}
+                    Ok(None) => break,
+                    Err(_) => {}
+                }
+            }
         }
         self.bus.sleep_until(t_end);
         // Driver lifecycle stop (e.g. CiA 402 quick stop confirmed at rest).
