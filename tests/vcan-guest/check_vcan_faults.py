@@ -17,8 +17,12 @@ Gated (none of these depends on how late TCG's timers wake the cycle):
     `sensor_timeout` for the burst and the kill);
   - safe state (burst, corrupt, kill): a FIN_CMD with FinEnable = 0 sent after the
     first alarm and before it cleared (the record's decoded FIN_CMD);
-  - recovered (burst, corrupt, kill): a `sensor_recovered` after the last alarm, and
-    (kill) FIN_FB frames from the restarted process in candump after the gap;
+  - recovered (burst, corrupt, kill): a `sensor_recovered` after the fault's last own
+    alarm, and (kill) FIN_FB frames from the restarted process in candump after the
+    gap. The fault's own alarms are those from its first injection (kill: the first
+    alarm) to 100 ms after its last injection (kill: after the first FIN_FB of the
+    restarted process), as `bench faults` counts them (ALARM_SLACK_NS); alarms
+    outside that span (a starved guest's emulators answering late) are printed;
   - frames missing from record = 0: per ID, frames candump saw up to the record's
     last frame minus frames on /can/vxcan0/frames minus received frames a fault
     hid from the node (candump's frames after the record's end: answers to SYNCs
@@ -36,6 +40,9 @@ from mcap.reader import make_reader
 
 CANDUMP_RE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]+)#")
 FIN_FB, ACCEL = 0x181, 0x182
+
+
+ALARM_SLACK_NS = 100_000_000  # bench/src/faults.rs: an alarm this long after the fault is still its own
 
 
 def read_record(path):
@@ -79,6 +86,18 @@ def read_candump(path, until_wall_ns):
             if cid == FIN_FB:
                 fb_wall_ns.append(t_ns)
     return per_id, fb_wall_ns, after
+
+
+def fault_end_kill(events, dump_fb, rec, first_alarm_mono):
+    """End of the kill's own span on the controller's clock: the first FIN_FB
+    of the restarted process (the end of candump's longest FIN_FB gap, wall
+    time), mapped to mono_ns through a controller event's (wall_ns, mono_ns)."""
+    gaps = [(b - a, b) for a, b in zip(dump_fb, dump_fb[1:])]
+    ref = next((e for e in events if e["source"] == "controller"), None)
+    if not gaps or ref is None:
+        return first_alarm_mono
+    _, back_wall = max(gaps)
+    return back_wall - ref["wall_ns"] + ref["mono_ns"]
 
 
 def judge(case, d):
@@ -136,18 +155,30 @@ def judge(case, d):
         if detected_after(lambda e: e["kind"] == "e2e_error" and e["code"] == ACCEL) is None:
             why.append("no e2e_error event for 0x182")
     if case in ("drop-burst-200", "corrupt", "emulator-killed"):
-        if not alarms:
-            why.append("no sensor_timeout alarm")
+        # The fault's own span, on the controller's clock (mono_ns).
+        start = first if first is not None else 0
+        if case == "emulator-killed":
+            end = fault_end_kill(ev, dump_fb, rec, start)
         else:
-            a = min(alarms)
+            end = max(x["mono_ns"] for x in injections) if injections else start
+        own = [t for t in alarms if t + 1_000_000 >= start and t <= end + ALARM_SLACK_NS]
+        info["alarms_own"] = len(own)
+        info["alarms_outside_fault"] = len(alarms) - len(own)
+        if not own:
+            # E.g. an alarm of the starved guest still standing when the fault began:
+            # the fault's own detection and safe state cannot be shown then.
+            standing = [t for t in alarms if t < start and not any(t < r < start for r in recov)]
+            why.append("no sensor_timeout alarm of the fault's own" + (" (an earlier alarm still stood)" if standing else ""))
+        else:
+            a = min(own)
             if first is not None and case != "emulator-killed":
                 info["detected_after_cycles"] = max(0, (a - first) // 1_000_000)
             clear = min((r for r in recov if r > a), default=None)
             safe = [t for t, en in rec["cmds"] if t >= a and (clear is None or t <= clear) and en == 0.0]
             if not safe:
                 why.append("no FinEnable = 0 command between the alarm and its recovery")
-            if not any(r > max(alarms) for r in recov):
-                why.append("did not recover after the last alarm")
+            if not any(r > max(own) for r in recov):
+                why.append("did not recover after the fault's last alarm")
     if case == "emulator-killed":
         # The restarted process answers: FIN_FB on the wire after the longest gap.
         gaps = [(b - a, b) for a, b in zip(dump_fb, dump_fb[1:])]
