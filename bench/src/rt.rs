@@ -55,6 +55,19 @@ pub fn setup_current_thread(priority: i32) -> RtReport {
     r
 }
 
+/// Lock the whole process's memory now (mlockall, current and future
+/// mappings), before the run's t = 0 is chosen. The real-time threads lock
+/// again in [`setup_current_thread`], which then finds everything resident and
+/// returns at once. Faulting in the process took ≈ 85 ms on the loaded 2-core
+/// VM (perf, 2026-12-14); done inside the threads, after t = 0 was fixed, it
+/// made the first cycles late and the emulators silent for the first 16 ms (a
+/// false alarm in a fault-free run).
+/// Returns false when refused (the threads then report the warning).
+pub fn lock_process_memory() -> bool {
+    // SAFETY: plain syscall on the calling process with valid flags.
+    unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 }
+}
+
 /// Pre-fault `bytes` of stack so that the hot path never touches a fresh page.
 pub fn prefault_stack() {
     const BYTES: usize = 256 * 1024;

@@ -346,6 +346,10 @@ async fn run_inner(
     // The run's t = 0 (first cycle deadline) on the bus clock, shared by the
     // controller and the fault layers; a margin for the threads to start.
     let period_ns = (1e9 / s.cycle_hz).round() as u64;
+    if !virtual_time {
+        // Before t = 0 is fixed: faulting the process in takes long on a busy host.
+        crate::rt::lock_process_memory();
+    }
     let t0_ns = if virtual_time {
         2 * period_ns
     } else {
