@@ -61,11 +61,13 @@ static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 /// bus's arbitration or fault confinement, which are skipped and say why. The
 /// baseline fails on any alarm the bench itself causes; the controller's own
 /// late wake-ups are not sensor timeouts (the window runs from the SYNC that
-/// went out), and alarms raised while the emulators' own host held them off
-/// the bus (measured by the emulators, `alarms_in_emulator_stalls`) are named,
-/// not failed.
+/// went out, and a catch-up cycle waits for its answers up to the end of that
+/// window: a pause of the whole VM raises no alarm), and alarms raised while
+/// the emulators' own host held them off the bus (measured by the emulators,
+/// `alarms_in_emulator_stalls`: on this VM a kernel with `Dynamic Preempt:
+/// none`, docs/faults-campaign.md) are named, not failed. Passed 3 of 3 runs
+/// on the loaded 2-core VM (load average 14–17, 2026-12-14).
 #[test]
-#[ignore = "passes on a quiet host only (1 of 2 runs on the loaded 2-core VM, 2026-12-14): the emulator side still stalls ~3 ms every ~100 ms; run with --ignored"]
 fn campaign_on_the_udp_bus_passes_every_case_it_can_run() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let d = tempfile::tempdir().unwrap();
