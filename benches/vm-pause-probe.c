@@ -5,6 +5,7 @@
 // once, at a fixed phase) can be told from in-guest preemption.
 //   gcc -O2 -pthread -o /tmp/vm-pause-probe benches/vm-pause-probe.c
 //   /tmp/vm-pause-probe THRESHOLD_US DURATION_S FIFO_PRIORITY   # e.g. 1000 20 90
+#define _GNU_SOURCE
 #include <pthread.h>
 #include <sched.h>
 #include <stdio.h>
