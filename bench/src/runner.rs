@@ -215,8 +215,8 @@ pub fn fault_item(
 /// the receive loop also stops at the window's deadline.
 pub const MAX_RX_FRAMES_PER_CYCLE: u32 = 512;
 
-/// After the last cycle, the controller drains its port into the record until
-/// the bus has been quiet this many periods.
+/// After the last cycle, a controller that finds frames still queued drains
+/// its port into the record until the bus has been quiet this many periods.
 pub const END_DRAIN_QUIET_PERIODS: u64 = 20;
 
 /// ... and for at most this many periods after the last cycle's extra period
@@ -730,17 +730,26 @@ impl ControllerSide {
                 bus_index: self.bus_index,
             };
             while let Ok(Some(_)) = bus.recv_until(t_end) {}
+            // Only a backlog (frames still queued now) opens the longer drain:
+            // in virtual time nothing is ever queued, and waiting would move
+            // the simulated devices on without commands (their watchdogs).
             let hard_end = t_end + END_DRAIN_MAX_PERIODS * self.period_ns;
+            let mut backlog = false;
+            let mut errors = 0u32;
             loop {
                 let now = bus.now_ns();
-                if now >= hard_end {
+                if now >= hard_end || errors > 64 {
                     break;
                 }
-                let quiet_end = (now + END_DRAIN_QUIET_PERIODS * self.period_ns).min(hard_end);
-                match bus.recv_until(quiet_end) {
-                    Ok(Some(_)) => {}
+                let until = if backlog {
+                    (now + END_DRAIN_QUIET_PERIODS * self.period_ns).min(hard_end)
+                } else {
+                    now
+                };
+                match bus.recv_until(until) {
+                    Ok(Some(_)) => backlog = true,
                     Ok(None) => break,
-                    Err(_) => {}
+                    Err(_) => errors += 1,
                 }
             }
         }
