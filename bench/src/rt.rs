@@ -27,15 +27,11 @@ pub fn setup_current_thread(priority: i32) -> RtReport {
         ..Default::default()
     };
     // SAFETY: plain syscalls on the calling process/thread with valid arguments.
+    // SCHED_FIFO first: mlockall faults in the whole process (≈ 85 ms for the
+    // 96 MB bench binary, measured with perf on the loaded 2-core VM), and under
+    // SCHED_OTHER on a busy host that start-up stretched past the run's t = 0
+    // (the emulators then answered nothing for the first 16 ms: an alarm).
     unsafe {
-        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 {
-            r.mlockall = true;
-        } else {
-            r.warnings.push(format!(
-                "mlockall failed ({}): page faults may delay the cycle (needs CAP_IPC_LOCK or a memlock ulimit)",
-                std::io::Error::last_os_error()
-            ));
-        }
         let param = libc::sched_param {
             sched_priority: priority,
         };
@@ -47,8 +43,29 @@ pub fn setup_current_thread(priority: i32) -> RtReport {
                  (needs CAP_SYS_NICE or an rtprio ulimit); timing figures are then best effort"
             ));
         }
+        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 {
+            r.mlockall = true;
+        } else {
+            r.warnings.push(format!(
+                "mlockall failed ({}): page faults may delay the cycle (needs CAP_IPC_LOCK or a memlock ulimit)",
+                std::io::Error::last_os_error()
+            ));
+        }
     }
     r
+}
+
+/// Lock the whole process's memory now (mlockall, current and future
+/// mappings), before the run's t = 0 is chosen. The real-time threads lock
+/// again in [`setup_current_thread`], which then finds everything resident and
+/// returns at once. Faulting in the process took ≈ 85 ms on the loaded 2-core
+/// VM (perf, 2026-12-14); done inside the threads, after t = 0 was fixed, it
+/// made the first cycles late and the emulators silent for the first 16 ms (a
+/// false alarm in a fault-free run).
+/// Returns false when refused (the threads then report the warning).
+pub fn lock_process_memory() -> bool {
+    // SAFETY: plain syscall on the calling process with valid flags.
+    unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 }
 }
 
 /// Pre-fault `bytes` of stack so that the hot path never touches a fresh page.
