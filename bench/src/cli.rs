@@ -65,6 +65,10 @@ enum Command {
         /// `wall` (the bus clock) or `sync` (one cycle of physics per SYNC; docs/plant-clock.md).
         #[arg(long, value_name = "sync|wall")]
         plant_clock: Option<crate::scenario::PlantClockDecl>,
+        /// With `--plant-clock sync`: SYNC silence after which the plant clock is
+        /// released to the bus clock, ms (overrides `timing.plant_sync_timeout_ms`).
+        #[arg(long, value_name = "MS")]
+        plant_sync_timeout_ms: Option<u64>,
     },
     /// Run the scenario once per fault of the campaign matrix plus a fault-free
     /// baseline: writes DIR/faults.json and DIR/junit.xml (one case per fault).
@@ -325,6 +329,7 @@ fn real_main() -> Result<i32> {
             controller,
             rho_hz,
             plant_clock,
+            plant_sync_timeout_ms,
         } => {
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(1)
@@ -345,6 +350,7 @@ fn real_main() -> Result<i32> {
                 seed,
                 stop_on_alarm: None,
                 plant_clock,
+                plant_sync_timeout_ms,
             };
             let outcome = rt.block_on(crate::experiment::run(
                 crate::experiment::ExperimentOptions {

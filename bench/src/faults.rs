@@ -315,6 +315,7 @@ async fn run_case(
         seed: opts.seed,
         stop_on_alarm: Some(true),
         plant_clock: None,
+        plant_sync_timeout_ms: None,
     };
     let summary = crate::run::run_faulted(run_opts, fo).await?;
     res.missed_cycles = summary.missed_cycles;

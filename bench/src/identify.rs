@@ -100,6 +100,7 @@ impl IdentifyOptions {
     fn clock_override(&self) -> crate::run::FaultOptions {
         crate::run::FaultOptions {
             plant_clock: self.plant_clock,
+            plant_sync_timeout_ms: None,
             ..Default::default()
         }
     }

@@ -127,6 +127,9 @@ pub struct FaultOptions {
     pub stop_on_alarm: Option<bool>,
     /// Override the scenario's `timing.plant_clock` (`--plant-clock`).
     pub plant_clock: Option<crate::scenario::PlantClockDecl>,
+    /// Override the scenario's `timing.plant_sync_timeout_ms`
+    /// (`--plant-sync-timeout-ms`), ms: at least two cycle periods.
+    pub plant_sync_timeout_ms: Option<u64>,
 }
 
 /// The fault layer on one port: on the simulated bus it hands babble and bus-off
@@ -265,6 +268,16 @@ async fn run_inner(
     }
     if let Some(clock) = fo.plant_clock {
         sc.scenario.timing.plant_clock = clock;
+    }
+    if let Some(ms) = fo.plant_sync_timeout_ms {
+        let period_us = 1e6 / sc.scenario.cycle_hz;
+        if (ms as f64) * 1e3 < 2.0 * period_us {
+            return Err(BenchError::Config(format!(
+                "--plant-sync-timeout-ms {ms}: at least two cycle periods ({:.3} ms)",
+                2.0 * period_us / 1e3
+            )));
+        }
+        sc.scenario.timing.plant_sync_timeout_ms = ms;
     }
     let fault_specs: Vec<drivers::fault::FaultSpec> = sc
         .scenario

@@ -18,6 +18,11 @@ comparability gate: at most 5 % of the cycles late):
 - the estimator's raw error rms within the scenario's bound;
 - no watchdog trip in the emulators (their own counter).
 
+On the SYNC-clocked plant clock (the default in the guest: scenarios/mivida-fixed.sh
+passes `--plant-clock sync`) the loop's lateness does not reach the data: the
+figures above are gated whenever lockstep held (no plant-clock release, no
+frame lost, no alarm), however late the cycles were.
+
 Always printed, never gated: the law's TET (`lpv_tet_p99_us`: CPU time of an
 emulated CPU), and each figure beside the reference (`bench run mivida-fixed
 --bus sim --sim-time`, same controller file, same --rho-hz).
@@ -49,6 +54,23 @@ def _bound_ok(m) -> tuple[bool | None, str]:
     return ok, f"bound [{'-' if lo is None else lo}, {'-' if hi is None else hi}]"
 
 
+def lockstep_held(ctrl: dict, emu: dict) -> tuple[bool | None, str]:
+    """On the sync plant clock: (held, detail); (None, ...) on the wall clock.
+
+    Held: the emulators never released the plant clock (SYNC silent for
+    plant_sync_timeout_ms), no frame was lost and no sensor alarm was raised (a
+    cycle whose answer did not come in within the window is stale).
+    """
+    if ctrl.get("plant_clock") != "sync":
+        return None, "wall plant clock"
+    rel = (emu.get("emulator") or {}).get("plant_clock_releases")
+    lost = (ctrl.get("frames") or {}).get("lost")
+    alarms = ctrl.get("alarms")
+    held = rel == 0 and lost == 0 and alarms == 0
+    return held, (f"plant-clock releases {rel}, frames lost {lost}, alarms {alarms}"
+                  + ("" if held else ": the figures are printed, not gated"))
+
+
 def mivida_checks(rep, summaries: dict, ref, comparable) -> None:
     """Re-judge the generic rows of a mivida_lpv run and add the experiment's checks.
 
@@ -60,6 +82,15 @@ def mivida_checks(rep, summaries: dict, ref, comparable) -> None:
         return
     at_rate = comparable(ctrl)
     late = f"{ctrl.get('missed_cycles')} of {ctrl.get('cycles')} cycles late"
+    # On the SYNC-clocked plant clock (docs/plant-clock.md) the plant advances one
+    # period per SYNC and each cycle waits for its answer: lateness does not reach
+    # the loop, so the figures are gated whenever lockstep held.
+    held, why = lockstep_held(ctrl, summaries.get("emu") or {})
+    if held is not None:
+        rep.add("mivida: lockstep (sync plant clock)", held, why)
+        if held:
+            at_rate = True
+            late = f"{late}, lockstep held"
     cm = ctrl.get("metrics", {})
     rm = (ref or {}).get("metrics", {})
     rows = []
@@ -72,9 +103,13 @@ def mivida_checks(rep, summaries: dict, ref, comparable) -> None:
         if check == "ctrl: exit code" and ok is not True:
             failed = [n for n, m in cm.items() if isinstance(m, dict) and not m.get("pass", True)]
             timing = [n for n in failed if n.startswith(TIMING) or n.startswith(("missed_cycles", "jitter", "latency"))]
-            control = [n for n in failed if n not in timing]
+            # The emulators' own figure, n/a on the controller side (its bound fails
+            # there for want of a value): judged below from their summary.
+            elsewhere = [n for n in failed if n == "watchdog_trips" and _value(cm.get(n)) is None]
+            control = [n for n in failed if n not in timing and n not in elsewhere]
             if failed and (not control or not at_rate):
                 ok, detail = True, (f"1, accepted: failed bounds {', '.join(failed)} are timing figures"
+                                    + (f" or the emulators' own ({', '.join(elsewhere)}, judged below)" if elsewhere else "")
                                     + ("" if not control else f" or need the loop at rate ({late}, TCG)"))
             elif control:
                 ok, detail = False, f"1: experiment bounds failed with the loop at rate: {', '.join(control)}"
@@ -83,7 +118,8 @@ def mivida_checks(rep, summaries: dict, ref, comparable) -> None:
 
     lpv = ctrl.get("mivida_lpv") or {}
     rlpv = (ref or {}).get("mivida_lpv") or {}
-    gate_note = "gated: loop at rate" if at_rate else f"loop not at rate ({late}, TCG): printed, not gated"
+    gate_note = (("gated: lockstep held (sync plant clock)" if held else "gated: loop at rate") if at_rate
+                 else f"loop not at rate ({late}, TCG): printed, not gated")
     for name in GATED_AT_RATE:
         m, r = cm.get(name), rm.get(name)
         ok, bound = _bound_ok(m)

@@ -180,25 +180,25 @@ command -v chrt >/dev/null 2>&1 && chrt -f 70 true 2>/dev/null && { RT="chrt -f 
 # Per-scenario settings (generic): $SHARE/scenario-args/<name>.env, when run.sh
 # wrote one (tests/vcan-guest/scenarios/<name>.sh), sets SC_D (the controller's
 # run time, default D), SC_ARGS (both sides' extra `bench run` arguments),
-# SC_CTRL_ARGS and SC_EMU_ARGS (one side's). The emulators run up to SC_D + 60 s
+# SC_CTRL_ARGS and SC_EMU_ARGS (one side's), SC_SLACK (default 60). The emulators run up to SC_D + SC_SLACK s
 # and are stopped (SIGTERM: the bench closes its record and writes its summary)
 # as soon as the controller has exited: a starved guest's controller may start
 # seconds late, and emulators with a fixed D + 3 s could end before it did.
 run_split() {
     sc="$1"; dir="$2"
     mkdir -p "$dir/emu" "$dir/ctrl"
-    SC_D="$D"; SC_ARGS=""; SC_CTRL_ARGS=""; SC_EMU_ARGS=""
+    SC_D="$D"; SC_SLACK=60; SC_ARGS=""; SC_CTRL_ARGS=""; SC_EMU_ARGS=""
     # shellcheck disable=SC1090
     [ -f "$SHARE/scenario-args/$sc.env" ] && . "$SHARE/scenario-args/$sc.env"
-    step "$sc: starting emulators in $NS_EMU (until the controller exits, at most $((SC_D + 60)) s) $SC_ARGS $SC_EMU_ARGS"
+    step "$sc: starting emulators in $NS_EMU (until the controller exits, at most $((SC_D + SC_SLACK)) s) $SC_ARGS $SC_EMU_ARGS"
     rm -f "$dir/emu.pid"
     (
         # busybox's timeout execs the command in its own process (and coreutils'
         # forwards SIGTERM), chrt and `ip netns exec` exec in place: the pid
         # written here is the one to signal.
         # shellcheck disable=SC2086
-        timeout $((SC_D + 90)) $RT_EMU "$IP" netns exec "$NS_EMU" "$BENCH" run "$sc" --bus vxcan1 --side emulators \
-            --duration $((SC_D + 60)) $SC_ARGS $SC_EMU_ARGS --out "$dir/emu" > "$dir/emu.stdout" 2>&1 &
+        timeout $((SC_D + SC_SLACK + 30)) $RT_EMU "$IP" netns exec "$NS_EMU" "$BENCH" run "$sc" --bus vxcan1 --side emulators \
+            --duration $((SC_D + SC_SLACK)) $SC_ARGS $SC_EMU_ARGS --out "$dir/emu" > "$dir/emu.stdout" 2>&1 &
         echo $! > "$dir/emu.pid"
         wait $!
         echo $? > "$dir/emu.exit"
@@ -221,7 +221,7 @@ run_split() {
     cat /proc/net/softnet_stat > "$dir/softnet-before.txt" 2>/dev/null
     step "$sc: starting controller in $NS_CTRL (duration $SC_D s) $SC_ARGS $SC_CTRL_ARGS"
     # shellcheck disable=SC2086
-    timeout $((SC_D + 60)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$sc" --bus vxcan0 --side controller \
+    timeout $((SC_D + SC_SLACK)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$sc" --bus vxcan0 --side controller \
         --duration "$SC_D" $SC_ARGS $SC_CTRL_ARGS --out "$dir/ctrl" > "$dir/ctrl.stdout" 2>&1
     echo $? > "$dir/ctrl.exit"
     step "$sc: controller exited $(cat "$dir/ctrl.exit")"

@@ -155,6 +155,7 @@ pub fn run_point(plan: &Plan, out: &Path, index: usize) -> Result<PointRecord, S
         seed: None,
         stop_on_alarm: None,
         plant_clock: None,
+        plant_sync_timeout_ms: None,
     };
     let t0 = std::time::Instant::now();
     let result = tokio::runtime::Builder::new_multi_thread()

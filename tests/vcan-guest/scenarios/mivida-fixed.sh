@@ -80,9 +80,24 @@ print("[vcan-guest] mivida-fixed: design " + ", ".join(f"{k} = {m.get(k)}" for k
 ' "$DIR/design-summary.json" >&2 || true
 fi
 
+# Lockstep (docs/plant-clock.md): the plant advances one period per SYNC and the
+# controller waits for its answer, so the starved guest's lateness does not reach
+# the loop and check_mivida.py gates the attenuation whenever lockstep held. The
+# release backstop after 60 s of SYNC silence, not 1 s: the emulators run on until
+# the harness stops them after the controller has exited and written its record
+# (≈ 10 s under TCG), and a release there is no lockstep break.
+# HILBENCH_VCAN_MIVIDA_PLANT_CLOCK=wall: the wall clock (gated only at rate).
+if [ "${HILBENCH_VCAN_MIVIDA_PLANT_CLOCK:-sync}" = sync ]; then
+    CLOCK_ARGS="--plant-clock sync --plant-sync-timeout-ms 60000"
+else
+    CLOCK_ARGS="--plant-clock wall"
+fi
+
 cat > "$SHARE/scenario-args/mivida-fixed.env" <<ENV
 # Written by tests/vcan-guest/scenarios/mivida-fixed.sh (design: $CFG).
 SC_D=8
-SC_ARGS="--rho-hz $RHO_HZ"
+# Lockstep under TCG runs the 8 s at ≈ 5 ms per cycle: the processes get 240 s of slack.
+SC_SLACK=240
+SC_ARGS="--rho-hz $RHO_HZ $CLOCK_ARGS"
 SC_CTRL_ARGS="--controller \$SHARE/lpv-controller/controller.json"
 ENV
