@@ -223,6 +223,19 @@ pub const END_DRAIN_QUIET_PERIODS: u64 = 20;
 /// (a flooding node cannot hold the stop).
 pub const END_DRAIN_MAX_PERIODS: u64 = 250;
 
+/// What one [`ControllerSide::receive_until`] took off the bus.
+#[derive(Debug, Default, Clone, Copy)]
+struct Received {
+    /// Frames received.
+    frames: u16,
+    /// Frames the drivers counted lost (E2E counter gaps).
+    lost: u16,
+    /// Bus time just after the last frame, ns (0: none).
+    last_in_ns: u64,
+    /// Stopped because the frame budget ran out.
+    budget_out: bool,
+}
+
 /// The controller side, fully prepared before its first cycle.
 pub struct ControllerSide {
     /// The bus port, behind the fault layer (no faults: a pass-through).
@@ -506,28 +519,17 @@ impl ControllerSide {
             // late the controller is (a paused VM, a starved guest), and a real
             // sensor fault still counts one stale cycle per cycle.
             if pending_window_end > 0 {
-                while !self.drivers.iter().all(|d| d.cycle_complete()) && budget > 0 {
-                    match self.bus.recv_until(pending_window_end) {
-                        Ok(Some(rx)) => {
-                            budget -= 1;
-                            frames_late = frames_late.saturating_add(1);
-                            frames_lost = frames_lost.saturating_add(self.dispatch(
-                                &rx,
-                                &route,
-                                &mut e2e_bad,
-                                &state_offset,
-                                &mut state,
-                            ));
-                        }
-                        Ok(None) => break,
-                        Err(_) => {
-                            self.live.bad_frames.fetch_add(1, Ordering::Relaxed);
-                            if self.bus.now_ns() >= pending_window_end {
-                                break;
-                            }
-                        }
-                    }
-                }
+                let got = self.receive_until(
+                    pending_window_end,
+                    false,
+                    &mut budget,
+                    &route,
+                    &mut e2e_bad,
+                    &state_offset,
+                    &mut state,
+                );
+                frames_late = frames_late.saturating_add(got.frames);
+                frames_lost = frames_lost.saturating_add(got.lost);
                 pending_window_end = 0;
                 let arrived = self.drivers.iter().all(|d| d.cycle_complete());
                 if arrived {
@@ -572,39 +574,20 @@ impl ControllerSide {
             };
             // The controller itself woke too late for a whole window.
             let short_window = window_end < sync_out.saturating_add(self.window_ns);
-            let mut frames_rx: u16 = 0;
-            let mut last_in = 0u64;
-            loop {
-                if self.drivers.iter().all(|d| d.cycle_complete()) {
-                    break;
-                }
-                if budget == 0 || self.bus.now_ns() >= window_end {
-                    // A flood: stop here; what is queued waits for the next cycle.
-                    budget_hit |= budget == 0;
-                    break;
-                }
-                match self.bus.recv_until(window_end) {
-                    Ok(Some(rx)) => {
-                        budget -= 1;
-                        frames_rx = frames_rx.saturating_add(1);
-                        last_in = self.bus.now_ns();
-                        frames_lost = frames_lost.saturating_add(self.dispatch(
-                            &rx,
-                            &route,
-                            &mut e2e_bad,
-                            &state_offset,
-                            &mut state,
-                        ));
-                    }
-                    Ok(None) => break,
-                    Err(_) => {
-                        self.live.bad_frames.fetch_add(1, Ordering::Relaxed);
-                        if self.bus.now_ns() >= window_end {
-                            break;
-                        }
-                    }
-                }
-            }
+            let got = self.receive_until(
+                window_end,
+                true,
+                &mut budget,
+                &route,
+                &mut e2e_bad,
+                &state_offset,
+                &mut state,
+            );
+            // A flood: stopped there; what is queued waits for the next cycle.
+            budget_hit |= got.budget_out;
+            let frames_rx = got.frames;
+            let last_in = got.last_in_ns;
+            frames_lost = frames_lost.saturating_add(got.lost);
             if budget_hit {
                 self.live
                     .rx_budget_exhausted
@@ -833,6 +816,56 @@ impl ControllerSide {
     /// Record and route one received frame; returns frames reported lost by E2E.
     /// A failed E2E check (CRC, length, repeated counter) is counted per frame
     /// and logged once per run of failures on its ID (`e2e_bad`, per `route` entry).
+    /// Receive and dispatch frames until every driver's set for this cycle is
+    /// complete, the bus has nothing more by `end_ns`, or the frame `budget`
+    /// runs out. `strict_end`: also stop once `end_ns` has passed, even with
+    /// frames still queued (the cycle's own window); without it, frames already
+    /// queued are taken after `end_ns` too (a deferred window's answers).
+    /// Hot path: no allocation.
+    #[allow(clippy::too_many_arguments)]
+    fn receive_until(
+        &mut self,
+        end_ns: u64,
+        strict_end: bool,
+        budget: &mut u32,
+        route: &[(u32, usize)],
+        e2e_bad: &mut [bool],
+        offsets: &[usize],
+        state: &mut [f64],
+    ) -> Received {
+        let mut got = Received::default();
+        loop {
+            if self.drivers.iter().all(|d| d.cycle_complete()) {
+                break;
+            }
+            if *budget == 0 {
+                got.budget_out = true;
+                break;
+            }
+            if strict_end && self.bus.now_ns() >= end_ns {
+                break;
+            }
+            match self.bus.recv_until(end_ns) {
+                Ok(Some(rx)) => {
+                    *budget -= 1;
+                    got.frames = got.frames.saturating_add(1);
+                    got.last_in_ns = self.bus.now_ns();
+                    got.lost = got
+                        .lost
+                        .saturating_add(self.dispatch(&rx, route, e2e_bad, offsets, state));
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    self.live.bad_frames.fetch_add(1, Ordering::Relaxed);
+                    if self.bus.now_ns() >= end_ns {
+                        break;
+                    }
+                }
+            }
+        }
+        got
+    }
+
     fn dispatch(
         &mut self,
         rx: &RxFrame,
