@@ -159,6 +159,10 @@ enum Command {
         /// `wall` or `sync` (one cycle of physics per SYNC; docs/plant-clock.md).
         #[arg(long, value_name = "sync|wall")]
         plant_clock: Option<crate::scenario::PlantClockDecl>,
+        /// With `--plant-clock sync`: SYNC silence after which the plant clock is
+        /// released to the bus clock, ms (overrides `timing.plant_sync_timeout_ms`).
+        #[arg(long, value_name = "MS")]
+        plant_sync_timeout_ms: Option<u64>,
     },
     /// Offline controller design: `autopilot` (the missile pitch autopilot's
     /// Glover–McFarlane designs in observer form) or `mivida` (the data-driven
@@ -483,6 +487,7 @@ fn real_main() -> Result<i32> {
             sim_time,
             quiet,
             plant_clock,
+            plant_sync_timeout_ms,
         } => {
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(1)
@@ -539,6 +544,7 @@ fn real_main() -> Result<i32> {
             opts.sim_time = sim_time;
             opts.progress = !quiet;
             opts.plant_clock = plant_clock;
+            opts.plant_sync_timeout_ms = plant_sync_timeout_ms;
             let report = rt.block_on(crate::identify::identify(opts))?;
             let s = &report.summary;
             println!(

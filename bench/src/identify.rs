@@ -93,14 +93,17 @@ pub struct IdentifyOptions {
     pub progress: bool,
     /// Override the scenario's `timing.plant_clock` (`--plant-clock`).
     pub plant_clock: Option<crate::scenario::PlantClockDecl>,
+    /// Override the scenario's `timing.plant_sync_timeout_ms`
+    /// (`--plant-sync-timeout-ms`), ms: at least two cycle periods.
+    pub plant_sync_timeout_ms: Option<u64>,
 }
 
 impl IdentifyOptions {
-    /// The run overrides of every experiment: the plant clock alone.
+    /// The run overrides of every experiment: the plant clock and its release timeout.
     fn clock_override(&self) -> crate::run::FaultOptions {
         crate::run::FaultOptions {
             plant_clock: self.plant_clock,
-            plant_sync_timeout_ms: None,
+            plant_sync_timeout_ms: self.plant_sync_timeout_ms,
             ..Default::default()
         }
     }
@@ -131,6 +134,7 @@ impl IdentifyOptions {
             compare_min_coherence: 0.99,
             progress: true,
             plant_clock: None,
+            plant_sync_timeout_ms: None,
         }
     }
 }

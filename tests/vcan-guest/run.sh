@@ -161,13 +161,12 @@ if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
     # against the simulated bus's (check_vcan_identify.py).
     # HILBENCH_VCAN_PLANT_CLOCK=wall: the wall clock instead (then compared
     # only when the guest's loop ran at rate).
-    GUEST_IDENTIFY_ARGS="${IDENTIFY_ARGS/--sim-time /} --plant-clock ${HILBENCH_VCAN_PLANT_CLOCK:-sync}"
     # The plant clock's release backstop (a dead controller) after 10 s of SYNC
-    # silence instead of 1 s: the starved guest has paused the loop for more than
-    # a second (CI host at load 15: 6 releases in one experiment), which breaks lockstep.
-    sed 's/^\[timing\]$/[timing]\nplant_sync_timeout_ms = 10000/' "$REPO/scenarios/mivida.toml" > "$SHARE/mivida-lockstep.toml"
-    grep -q '^plant_sync_timeout_ms = 10000' "$SHARE/mivida-lockstep.toml" || { log "mivida.toml: no [timing] line"; exit 2; }
-    printf 'IDENTIFY="$SHARE/mivida-lockstep.toml"\nIDENTIFY_ARGS="%s"\n' "$GUEST_IDENTIFY_ARGS" >> "$SHARE/guest.env"
+    # silence instead of the scenario's 1 s: the starved guest has paused the loop
+    # for more than a second (CI host at load 15: 6 releases in one experiment),
+    # which breaks lockstep.
+    GUEST_IDENTIFY_ARGS="${IDENTIFY_ARGS/--sim-time /} --plant-clock ${HILBENCH_VCAN_PLANT_CLOCK:-sync} --plant-sync-timeout-ms 10000"
+    printf 'IDENTIFY=mivida\nIDENTIFY_ARGS="%s"\n' "$GUEST_IDENTIFY_ARGS" >> "$SHARE/guest.env"
 fi
 # The guest's fault campaign (guest-test.sh FAULTS=1, judged by check_vcan_faults.py):
 # the fin servo with stop_on_alarm on, so an alarm commands the safe state.
