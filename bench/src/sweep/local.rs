@@ -110,7 +110,7 @@ pub fn run(plan: &Plan, o: &SweepOptions, todo: &[usize]) -> Result<(), SweepErr
             let rec = read_record(&o.out, i);
             let status = rec
                 .as_ref()
-                .map(|r| r.status.clone())
+                .map(|r| r.outcome.status.clone())
                 .unwrap_or_else(|| "missing".into());
             match status.as_str() {
                 "pass" => {}
@@ -121,7 +121,7 @@ pub fn run(plan: &Plan, o: &SweepOptions, todo: &[usize]) -> Result<(), SweepErr
                         "point {i}: {status} (exit {}): {}; log {}",
                         code.map(|c| c.to_string())
                             .unwrap_or_else(|| "by signal".into()),
-                        rec.and_then(|r| r.error)
+                        rec.and_then(|r| r.outcome.error)
                             .unwrap_or_else(|| "no point.json written".into()),
                         point_dir(&o.out, i).join("log.txt").display()
                     );

@@ -4,7 +4,7 @@
 
 use super::interval::wilson;
 use super::plan::{describe, Plan};
-use super::point::{point_command, point_dir, read_record, MetricCell};
+use super::point::{point_command, point_dir, read_record, PointOutcome};
 use super::SweepError;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -18,26 +18,13 @@ pub const CONFIDENCE: f64 = 0.95;
 /// One row: one point.
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
-    /// Point index.
-    pub index: usize,
-    /// `pass`, `fail`, `error` (ran, did not finish: see `error`), `missing` (no marker).
-    pub status: String,
-    /// The varied parameters' values.
-    pub params: BTreeMap<String, serde_json::Value>,
-    /// Draw index (random sweeps).
-    pub draw: Option<usize>,
-    /// The scenario's bounded metrics.
-    pub metrics: BTreeMap<String, MetricCell>,
-    /// The sweep's extra figures.
-    pub figures: BTreeMap<String, Option<f64>>,
-    /// Why the point erred.
-    pub error: Option<String>,
+    /// The point's outcome (from its point.json; `missing` without one).
+    #[serde(flatten)]
+    pub outcome: PointOutcome,
     /// The point's folder.
     pub dir: String,
     /// Its log.
     pub log: String,
-    /// The command that reruns it alone.
-    pub command: String,
 }
 
 /// Counts and the pass rate.
@@ -122,35 +109,30 @@ pub fn merge(plan: &Plan, out: &Path) -> Result<Merged, SweepError> {
         let log = dir.join("log.txt").display().to_string();
         let row = match read_record(out, i) {
             Some(r) => Row {
-                index: i,
-                status: r.status,
-                params: r.params,
-                draw: r.draw,
-                metrics: r.metrics,
-                figures: r.figures,
-                error: r.error,
+                outcome: r.outcome,
                 dir: dir.display().to_string(),
                 log,
-                command: r.command,
             },
             None => Row {
-                index: i,
-                status: "missing".into(),
-                params: plan
-                    .point_params(i)?
-                    .iter()
-                    .map(|(k, v)| (k.clone(), json(v)))
-                    .collect(),
-                draw: plan.draw_of(i),
-                metrics: BTreeMap::new(),
-                figures: BTreeMap::new(),
-                error: Some("no point.json: the point crashed, was killed or never ran".into()),
+                outcome: PointOutcome {
+                    index: i,
+                    status: "missing".into(),
+                    params: plan
+                        .point_params(i)?
+                        .iter()
+                        .map(|(k, v)| (k.clone(), json(v)))
+                        .collect(),
+                    draw: plan.draw_of(i),
+                    metrics: BTreeMap::new(),
+                    figures: BTreeMap::new(),
+                    error: Some("no point.json: the point crashed, was killed or never ran".into()),
+                    command: point_command(plan, out, i),
+                },
                 dir: dir.display().to_string(),
                 log,
-                command: point_command(plan, out, i),
             },
         };
-        match row.status.as_str() {
+        match row.outcome.status.as_str() {
             "pass" => c.pass += 1,
             "fail" => c.fail += 1,
             "missing" => c.missing += 1,
@@ -166,7 +148,7 @@ pub fn merge(plan: &Plan, out: &Path) -> Result<Merged, SweepError> {
     }
     let mut metric_names: Vec<String> = rows
         .iter()
-        .flat_map(|r| r.metrics.keys().cloned())
+        .flat_map(|r| r.outcome.metrics.keys().cloned())
         .collect();
     metric_names.sort();
     metric_names.dedup();
@@ -244,39 +226,42 @@ pub fn csv(m: &Merged) -> String {
     s.push('\n');
     for r in &m.rows {
         let mut f: Vec<String> = vec![
-            r.index.to_string(),
-            r.status.clone(),
-            r.draw.map(|d| d.to_string()).unwrap_or_default(),
+            r.outcome.index.to_string(),
+            r.outcome.status.clone(),
+            r.outcome.draw.map(|d| d.to_string()).unwrap_or_default(),
         ];
         f.extend(
             m.params
                 .iter()
-                .map(|(k, _)| r.params.get(k).map(cell).unwrap_or_default()),
+                .map(|(k, _)| r.outcome.params.get(k).map(cell).unwrap_or_default()),
         );
         f.extend(m.metric_names.iter().map(|n| {
-            r.metrics
+            r.outcome
+                .metrics
                 .get(n)
                 .and_then(|c| c.value)
                 .map(|v| v.to_string())
                 .unwrap_or_default()
         }));
         f.extend(m.metric_names.iter().map(|n| {
-            r.metrics
+            r.outcome
+                .metrics
                 .get(n)
                 .map(|c| c.pass.to_string())
                 .unwrap_or_default()
         }));
         f.extend(m.figure_names.iter().map(|n| {
-            r.figures
+            r.outcome
+                .figures
                 .get(n)
                 .copied()
                 .flatten()
                 .map(|v| v.to_string())
                 .unwrap_or_default()
         }));
-        f.push(r.error.clone().unwrap_or_default());
+        f.push(r.outcome.error.clone().unwrap_or_default());
         f.push(r.log.clone());
-        f.push(r.command.clone());
+        f.push(r.outcome.command.clone());
         s.push_str(&f.iter().map(|x| csv_field(x)).collect::<Vec<_>>().join(","));
         s.push('\n');
     }
@@ -285,6 +270,7 @@ pub fn csv(m: &Merged) -> String {
 
 fn params_text(r: &Row) -> String {
     let v: Vec<(String, toml::Value)> = r
+        .outcome
         .params
         .iter()
         .map(|(k, v)| {
@@ -303,11 +289,12 @@ pub fn junit(m: &Merged) -> Result<String, SweepError> {
     let mut report = Report::new("hilbench-sweep");
     let mut suite = TestSuite::new(format!("sweep {} over {}", m.sweep, m.scenario));
     for r in &m.rows {
-        let status = match r.status.as_str() {
+        let status = match r.outcome.status.as_str() {
             "pass" => TestCaseStatus::success(),
             "fail" => {
                 let mut s = TestCaseStatus::non_success(NonSuccessKind::Failure);
                 let bad: Vec<String> = r
+                    .outcome
                     .metrics
                     .iter()
                     .filter(|(_, c)| !c.pass)
@@ -331,16 +318,19 @@ pub fn junit(m: &Merged) -> Result<String, SweepError> {
                 let mut s = TestCaseStatus::non_success(NonSuccessKind::Error);
                 s.set_message(format!(
                     "{}: {} (log {})",
-                    r.status,
-                    r.error.clone().unwrap_or_default(),
+                    r.outcome.status,
+                    r.outcome.error.clone().unwrap_or_default(),
                     r.log
                 ));
                 s
             }
         };
-        let mut case = TestCase::new(format!("point {} ({})", r.index, params_text(r)), status);
+        let mut case = TestCase::new(
+            format!("point {} ({})", r.outcome.index, params_text(r)),
+            status,
+        );
         case.set_classname(format!("hilbench.sweep.{}", m.sweep));
-        case.set_system_out(format!("rerun: {}", r.command));
+        case.set_system_out(format!("rerun: {}", r.outcome.command));
         suite.add_test_case(case);
     }
     report.add_test_suite(suite);

@@ -98,10 +98,10 @@ pub fn run_one(
 ) -> Result<i32, SweepError> {
     let plan = plan::Plan::new(file::load(sweep)?, sets)?;
     let rec = point::run_point(&plan, out, index)?;
-    if let Some(e) = &rec.error {
+    if let Some(e) = &rec.outcome.error {
         eprintln!("error: point {index}: {e}");
     }
-    Ok(match rec.status.as_str() {
+    Ok(match rec.outcome.status.as_str() {
         "pass" => 0,
         "fail" => 1,
         _ => 2,

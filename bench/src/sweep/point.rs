@@ -24,14 +24,13 @@ pub struct MetricCell {
     pub pass: bool,
 }
 
-/// point.json: a point's outcome.
+/// A point's outcome: what point.json and sweep.json's row have in common.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct PointRecord {
-    /// [`POINT_SCHEMA`].
-    pub schema: String,
+pub struct PointOutcome {
     /// Point index.
     pub index: usize,
-    /// `pass`, `fail` (a bound failed) or `error` (did not run to the end).
+    /// `pass`, `fail` (a bound failed), `error` (did not run to the end) or,
+    /// in sweep.json only, `missing` (no marker).
     pub status: String,
     /// The varied parameters' values.
     pub params: BTreeMap<String, serde_json::Value>,
@@ -45,6 +44,16 @@ pub struct PointRecord {
     pub error: Option<String>,
     /// The command that reruns this point alone.
     pub command: String,
+}
+
+/// point.json: a point's outcome, as its run wrote it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PointRecord {
+    /// [`POINT_SCHEMA`].
+    pub schema: String,
+    /// The outcome (its fields sit at point.json's top level).
+    #[serde(flatten)]
+    pub outcome: PointOutcome,
     /// Wall time of the run, s (timing field: not part of the result).
     pub wall_s: f64,
 }
@@ -52,7 +61,7 @@ pub struct PointRecord {
 impl PointRecord {
     /// Ran to the end, pass or fail (resuming skips it).
     pub fn complete(&self) -> bool {
-        self.status == "pass" || self.status == "fail"
+        self.outcome.status == "pass" || self.outcome.status == "fail"
     }
 }
 
@@ -66,7 +75,7 @@ pub fn read_record(out: &Path, index: usize) -> Option<PointRecord> {
     let text = std::fs::read_to_string(point_dir(out, index).join("point.json")).ok()?;
     serde_json::from_str::<PointRecord>(&text)
         .ok()
-        .filter(|r| r.schema == POINT_SCHEMA && r.index == index)
+        .filter(|r| r.schema == POINT_SCHEMA && r.outcome.index == index)
 }
 
 /// Quote one shell word when needed.
@@ -174,8 +183,7 @@ pub fn run_point(plan: &Plan, out: &Path, index: usize) -> Result<PointRecord, S
             ))
         })
         .map(|o| o.summary);
-    let mut rec = PointRecord {
-        schema: POINT_SCHEMA.into(),
+    let mut rec = PointOutcome {
         index,
         status: "error".into(),
         params: setup
@@ -188,8 +196,8 @@ pub fn run_point(plan: &Plan, out: &Path, index: usize) -> Result<PointRecord, S
         figures: BTreeMap::new(),
         error: None,
         command: point_command(plan, out, index),
-        wall_s: t0.elapsed().as_secs_f64(),
     };
+    let wall_s = t0.elapsed().as_secs_f64();
     match result {
         Ok(summary) => {
             rec.metrics = summary
@@ -223,6 +231,11 @@ pub fn run_point(plan: &Plan, out: &Path, index: usize) -> Result<PointRecord, S
         }
         Err(e) => rec.error = Some(e.to_string()),
     }
+    let rec = PointRecord {
+        schema: POINT_SCHEMA.into(),
+        outcome: rec,
+        wall_s,
+    };
     let json = serde_json::to_string_pretty(&rec).map_err(|e| SweepError::Io(e.to_string()))?;
     write_atomic(&marker, &json)?;
     Ok(rec)

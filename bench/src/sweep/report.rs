@@ -31,7 +31,7 @@ pub struct Series {
 fn series(m: &Merged) -> Vec<Series> {
     let mut out = Vec::new();
     for name in &m.metric_names {
-        let cell = m.rows.iter().find_map(|r| r.metrics.get(name));
+        let cell = m.rows.iter().find_map(|r| r.outcome.metrics.get(name));
         out.push(Series {
             name: name.clone(),
             min: cell.and_then(|c| c.min),
@@ -40,7 +40,13 @@ fn series(m: &Merged) -> Vec<Series> {
                 .rows
                 .iter()
                 .enumerate()
-                .filter_map(|(k, r)| r.metrics.get(name).and_then(|c| c.value).map(|v| (k, v)))
+                .filter_map(|(k, r)| {
+                    r.outcome
+                        .metrics
+                        .get(name)
+                        .and_then(|c| c.value)
+                        .map(|v| (k, v))
+                })
                 .filter(|(_, v)| v.is_finite())
                 .collect(),
         });
@@ -54,7 +60,14 @@ fn series(m: &Merged) -> Vec<Series> {
                 .rows
                 .iter()
                 .enumerate()
-                .filter_map(|(k, r)| r.figures.get(name).copied().flatten().map(|v| (k, v)))
+                .filter_map(|(k, r)| {
+                    r.outcome
+                        .figures
+                        .get(name)
+                        .copied()
+                        .flatten()
+                        .map(|v| (k, v))
+                })
                 .filter(|(_, v)| v.is_finite())
                 .collect(),
         });
@@ -69,7 +82,7 @@ fn param_axis(m: &Merged, key: &str) -> (Vec<Option<f64>>, Vec<String>) {
     let xs = m
         .rows
         .iter()
-        .map(|r| match r.params.get(key) {
+        .map(|r| match r.outcome.params.get(key) {
             Some(serde_json::Value::Number(n)) => n.as_f64(),
             Some(v) => {
                 let s = match v {
@@ -223,9 +236,9 @@ pub fn write(plan: &Plan, m: &Merged, out: &Path) -> Result<(), SweepError> {
                 let _ = write!(
                     h,
                     "<tr><td>{}</td><td>{val:.6}</td><td class=\"{st}\">{st}</td><td>{}</td></tr>",
-                    r.index,
+                    r.outcome.index,
                     esc(&params_cell(r)),
-                    st = r.status
+                    st = r.outcome.status
                 );
             }
             h.push_str("</table>");
@@ -243,22 +256,28 @@ pub fn write(plan: &Plan, m: &Merged, out: &Path) -> Result<(), SweepError> {
         let _ = write!(
             h,
             "<tr><td>{}</td><td class=\"{st}\">{st}</td>",
-            r.index,
-            st = r.status
+            r.outcome.index,
+            st = r.outcome.status
         );
         for (k, _) in &m.params {
             let _ = write!(
                 h,
                 "<td>{}</td>",
-                esc(&r.params.get(k).map(|v| v.to_string()).unwrap_or_default())
+                esc(&r
+                    .outcome
+                    .params
+                    .get(k)
+                    .map(|v| v.to_string())
+                    .unwrap_or_default())
             );
         }
         for s in &ser {
             let v = r
+                .outcome
                 .metrics
                 .get(&s.name)
                 .map(|c| (c.value, Some(c.pass)))
-                .or_else(|| r.figures.get(&s.name).map(|v| (*v, None)));
+                .or_else(|| r.outcome.figures.get(&s.name).map(|v| (*v, None)));
             let _ = match v {
                 Some((Some(x), Some(false))) => write!(h, "<td class=\"fail\">{x:.4}</td>"),
                 Some((Some(x), _)) => write!(h, "<td>{x:.4}</td>"),
@@ -269,7 +288,7 @@ pub fn write(plan: &Plan, m: &Merged, out: &Path) -> Result<(), SweepError> {
             h,
             "<td>{}</td><td><code>{}</code></td></tr>",
             esc(&r.log),
-            esc(&r.command)
+            esc(&r.outcome.command)
         );
     }
     h.push_str("</table></body></html>\n");
@@ -278,7 +297,8 @@ pub fn write(plan: &Plan, m: &Merged, out: &Path) -> Result<(), SweepError> {
 }
 
 fn params_cell(r: &Row) -> String {
-    r.params
+    r.outcome
+        .params
         .iter()
         .map(|(k, v)| format!("{k}={v}"))
         .collect::<Vec<_>>()
@@ -327,7 +347,13 @@ mod plots {
             .values
             .iter()
             .filter_map(|(k, v)| {
-                xs[*k].map(|x| (x, *v, rows[*k].metrics.get(&s.name).is_none_or(|c| c.pass)))
+                xs[*k].map(|x| {
+                    (
+                        x,
+                        *v,
+                        rows[*k].outcome.metrics.get(&s.name).is_none_or(|c| c.pass),
+                    )
+                })
             })
             .collect();
         let mut svg = String::new();
