@@ -1021,16 +1021,20 @@ impl Emulator for FinDriveNode {
 
 impl Emulator for plant_emulators::fin_rig::FinRig {
     fn counters(&self) -> Vec<(&'static str, u64)> {
-        let st = self.stats();
-        vec![
-            ("commands_ok", st.commands_ok),
-            ("crc_errors", st.crc_errors),
-            ("counter_errors", st.counter_errors),
-            ("malformed_frames", st.malformed_frames),
-            ("watchdog_trips", st.watchdog_trips),
-            ("syncs", st.syncs),
-        ]
+        rig_counters(&self.stats())
     }
+}
+
+/// The command-side counters every rig-based emulator keeps (`RigStats`).
+fn rig_counters(st: &plant_emulators::fin_rig::RigStats) -> Vec<(&'static str, u64)> {
+    vec![
+        ("commands_ok", st.commands_ok),
+        ("crc_errors", st.crc_errors),
+        ("counter_errors", st.counter_errors),
+        ("malformed_frames", st.malformed_frames),
+        ("watchdog_trips", st.watchdog_trips),
+        ("syncs", st.syncs),
+    ]
 }
 
 impl EmulatorEvents for plant_emulators::robot::RobotWorld {
@@ -1270,17 +1274,13 @@ impl EmulatorEvents for plant_emulators::mivida::MividaPlatform {
 impl Emulator for plant_emulators::mivida::MividaPlatform {
     fn counters(&self) -> Vec<(&'static str, u64)> {
         let st = self.stats();
-        vec![
-            ("commands_ok", st.rig.commands_ok),
-            ("crc_errors", st.rig.crc_errors),
-            ("counter_errors", st.rig.counter_errors),
-            ("malformed_frames", st.rig.malformed_frames),
-            ("watchdog_trips", st.rig.watchdog_trips),
-            ("syncs", st.rig.syncs),
+        let mut v = rig_counters(&st.rig);
+        v.extend([
             ("accel_sent", st.rig.accel_sent),
             ("pma_status_sent", st.status_sent),
             ("pma_stop_contact_steps", st.stop_contacts),
-        ]
+        ]);
+        v
     }
 }
 
@@ -1293,17 +1293,13 @@ impl EmulatorEvents for plant_emulators::missile::MissileWorld {
 impl Emulator for plant_emulators::missile::MissileWorld {
     fn counters(&self) -> Vec<(&'static str, u64)> {
         let st = self.stats();
-        vec![
-            ("commands_ok", st.rig.commands_ok),
-            ("crc_errors", st.rig.crc_errors),
-            ("counter_errors", st.rig.counter_errors),
-            ("malformed_frames", st.rig.malformed_frames),
-            ("watchdog_trips", st.rig.watchdog_trips),
-            ("syncs", st.rig.syncs),
+        let mut v = rig_counters(&st.rig);
+        v.extend([
             ("imu_sent", st.imu_sent),
             ("air_data_sent", st.air_data_sent),
             ("imu_saturated", st.imu_saturated),
             ("airframe_departed", st.departed),
-        ]
+        ]);
+        v
     }
 }
