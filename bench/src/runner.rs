@@ -176,6 +176,9 @@ pub trait FaultTap: CanBus {
     fn drain_faults(&mut self, f: &mut dyn FnMut(drivers::fault::FaultRecord));
     /// A `restart` fault's down time is over: re-create the node.
     fn take_restart_request(&mut self) -> bool;
+    /// The run's t = 0 moved later (a long start-up): move the fault windows
+    /// with it ([`drivers::fault::FaultLayer::move_t0`]).
+    fn move_t0(&mut self, _t0_ns: u64) {}
 }
 
 impl<B: CanBus> FaultTap for drivers::fault::FaultLayer<B> {
@@ -184,6 +187,9 @@ impl<B: CanBus> FaultTap for drivers::fault::FaultLayer<B> {
     }
     fn take_restart_request(&mut self) -> bool {
         drivers::fault::FaultLayer::take_restart_request(self)
+    }
+    fn move_t0(&mut self, t0_ns: u64) {
+        drivers::fault::FaultLayer::move_t0(self, t0_ns)
     }
 }
 
@@ -475,6 +481,9 @@ impl ControllerSide {
         } else {
             t0_given
         };
+        // The controller's fault windows stay on the run's axis (this port's
+        // layer only: emulators in other processes keep their own t = 0).
+        self.bus.move_t0(t0);
         let wall_off = self.bus.wall_ns() as i64 - self.bus.now_ns() as i64;
         for k in 0..self.cycles {
             if self.stop.load(Ordering::Relaxed) {

@@ -485,3 +485,44 @@ fn the_log_ring_counts_overflow() {
         drivers::fault::LOG_CAPACITY as u64 + 10
     );
 }
+
+/// The host's start-up moved the run's t = 0 later (bench runner): a window
+/// not yet begun moves with it, so `@START_S` stays START_S after the first
+/// cycle. Without the move, `drop@0.005+0.005` on a layer whose t = 0 was
+/// 10 ms early would lie entirely before the first cycle (nothing dropped).
+#[test]
+fn move_t0_moves_windows_not_yet_begun() {
+    let run = |moved: bool| {
+        let bus = SimBus::new(SimBusConfig::default());
+        let mut a = FaultLayer::new(
+            bus.port("controller"),
+            &specs(&["drop:dir=rx@0.005+0.005"]),
+            FaultLayerConfig::new(Side::Controller, 1, 0, P),
+        )
+        .unwrap();
+        let mut b = bus.port("emulators");
+        let t0 = 10 * P;
+        if moved {
+            a.move_t0(t0);
+        }
+        let mut got = Vec::new();
+        for k in 0..20 {
+            let t = t0 + k * P;
+            a.sleep_until(t);
+            b.send(&fb(k)).unwrap();
+            while let Some(rx) = a.recv_until(t + P - 1).unwrap() {
+                got.push(counter(&rx.frame));
+            }
+        }
+        got
+    };
+    // Not moved: the window [5, 10) ms ended before the first cycle at 10 ms.
+    assert_eq!(run(false).len(), 20);
+    // Moved: dropped exactly cycles 5..10 after the new t = 0.
+    let got = run(true);
+    let want: Vec<u8> = (0..20u64)
+        .filter(|k| !(5..10).contains(k))
+        .map(|k| (k % 16) as u8)
+        .collect();
+    assert_eq!(got, want);
+}

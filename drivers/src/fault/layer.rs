@@ -327,6 +327,29 @@ impl<B: CanBus> FaultLayer<B> {
         &self.cfg
     }
 
+    /// Move the run's t = 0 to `t0_ns` (bus clock), later than the one the
+    /// layer was built with: the host's start-up outlasted its margin and the
+    /// first cycle's deadline moved (bench runner). Every fault window not yet
+    /// begun moves with it, so `@START_S` stays START_S after the first cycle's
+    /// deadline (before, a start-up of seconds on a starved guest left a
+    /// `drop@1+1` window entirely before the first cycle: nothing injected).
+    /// A fault that already acted (injected, or its window began) stays where
+    /// it is, and an earlier `t0_ns` changes nothing.
+    pub fn move_t0(&mut self, t0_ns: u64) {
+        let Some(shift) = t0_ns.checked_sub(self.cfg.t0_ns) else {
+            return;
+        };
+        for f in self
+            .faults
+            .iter_mut()
+            .filter(|f| f.window == Window::Before && f.stats.injected == 0)
+        {
+            f.start_ns = f.start_ns.saturating_add(shift);
+            f.end_ns = f.end_ns.map(|e| e.saturating_add(shift));
+        }
+        self.cfg.t0_ns = t0_ns;
+    }
+
     /// Hand every record since the last call to `f`, oldest first. Records are
     /// kept in a ring of [`LOG_CAPACITY`]; older ones are lost when it is full
     /// and counted in [`FaultLayer::log_overflow`]. Call it from the thread
