@@ -276,25 +276,86 @@ done
 # fault layer (--fault, as on every bus); a node crash is the emulator process
 # killed with SIGKILL, then started afresh. candump on vxcan0 is the independent
 # capture. Judged on the host by check_vcan_faults.py. Each case: out/faults/<case>/.
+#
+# FAULT_CLOCK=sync (default): both sides on the SYNC-clocked plant clock
+# ("lockstep", docs/plant-clock.md). The controller's receive window is
+# FAULT_WINDOW_MS (its --plant-sync-timeout-ms): each cycle waits up to that long
+# for its answers, so a starved guest's late emulators are not a loss, while a
+# lost, corrupted or never-sent answer still makes the cycle stale (after the
+# window) and 3 stale cycles raise the alarm. The emulators' own release
+# backstop is FAULT_RELEASE_MS (their --plant-sync-timeout-ms: the harness stops
+# them, so it only matters for a dead controller). Fault windows stay on the
+# run's wall-time axis; each stale cycle costs a window, so the burst is 20
+# frames (the host campaign's), the corruption lasts 2 s and the 10 % drops 3 s
+# (≈ 5 lost frames per second of window at 200 ms). Controller runs of 2 s (kill
+# case 3 s) of cycles: in lockstep they take as long as the guest needs.
+# FAULT_CLOCK=wall: the wall-clock campaign of before (200-frame burst, 0.5 s of
+# corruption, kill case 10 s).
+FAULT_CLOCK="${FAULT_CLOCK:-sync}"
+FAULT_WINDOW_MS="${FAULT_WINDOW_MS:-200}"
+FAULT_RELEASE_MS="${FAULT_RELEASE_MS:-60000}"
+FAULT_SLACK=120
+if [ "$FAULT_CLOCK" = sync ]; then
+    FCTRL_ARGS="--plant-clock sync --plant-sync-timeout-ms $FAULT_WINDOW_MS"
+    FEMU_ARGS="--plant-clock sync --plant-sync-timeout-ms $FAULT_RELEASE_MS"
+else
+    FCTRL_ARGS="--plant-clock wall"; FEMU_ARGS="--plant-clock wall"
+fi
+# fault_emu_start DIR SUB: the emulator side into DIR/SUB (until stopped, at most
+# FAULT_SLACK s); its pid (the bench itself: timeout, chrt and `ip netns exec`
+# exec in place) in DIR/SUB.pid, its exit code in DIR/SUB.exit.
+fault_emu_start() {
+    rm -f "$1/$2.pid" "$1/$2.exit"
+    (
+        # shellcheck disable=SC2086
+        timeout $((FAULT_SLACK + 30)) $RT_EMU "$IP" netns exec "$NS_EMU" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan1 \
+            --side emulators --duration "$FAULT_SLACK" --quiet $FEMU_ARGS --out "$1/$2" > "$1/$2.stdout" 2>&1 &
+        echo $! > "$1/$2.pid"
+        wait $!
+        echo $? > "$1/$2.exit"
+    ) &
+}
+# fault_emu_stop DIR SUB: SIGTERM (the bench closes its record), SIGKILL after 30 s.
+fault_emu_stop() {
+    ep="$(cat "$1/$2.pid" 2>/dev/null)"
+    if [ -n "$ep" ] && kill -TERM "$ep" 2>/dev/null; then
+        i=0
+        while [ ! -f "$1/$2.exit" ] && [ "$i" -lt 300 ]; do sleep 0.1; i=$((i + 1)); done
+        [ -f "$1/$2.exit" ] || { echo "guest-test: $2 ignored SIGTERM, killing"; kill -KILL "$ep" 2>/dev/null; }
+    fi
+}
+# fault_emu_wait DIR SUB: until the emulator side is up (its record exists: the
+# bench creates run.mcap after locking its memory, just before its threads
+# start; at most 60 s), then 0.5 s. A fixed `sleep 1` was not enough under TCG:
+# the emulators answered their first SYNC 1.36 s into the controller's run, and
+# the lockstep controller had raised a start-up alarm by then.
+fault_emu_wait() {
+    i=0
+    while [ ! -f "$1/$2/run.mcap" ] && [ ! -f "$1/$2.exit" ] && [ "$i" -lt 600 ]; do sleep 0.1; i=$((i + 1)); done
+    sleep 0.5
+    step "faults: $(basename "$1"): $2 up after $(awk -v i="$i" 'BEGIN{printf "%.1f", i / 10 + 0.5}') s"
+}
+fault_candump_start() {
+    CAPTURE="$(mktemp /tmp/candump.XXXXXX)"
+    $RT "$IP" netns exec "$NS_CTRL" candump -r 33554432 -L vxcan0 > "$CAPTURE" &
+    CANDUMP_PID=$!
+    sleep 0.3
+}
 # fault_case NAME D SPEC...: emulators, candump, then the controller with --fault SPEC.
 fault_case() {
     name="$1"; fd="$2"; shift 2
     dir="$OUT/faults/$name"; mkdir -p "$dir/emu" "$dir/ctrl"
     fargs=""; for f in "$@"; do fargs="$fargs --fault $f"; done
-    step "faults: $name: $*"
-    ( timeout $((fd + 60)) $RT_EMU "$IP" netns exec "$NS_EMU" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan1 \
-        --side emulators --duration $((fd + 3)) --quiet --out "$dir/emu" > "$dir/emu.stdout" 2>&1
-      echo $? > "$dir/emu.exit" ) &
+    step "faults: $name ($FAULT_CLOCK clock): $*"
+    fault_emu_start "$dir" emu
     EMU_PID=$!
-    sleep 1
-    CAPTURE="$(mktemp /tmp/candump.XXXXXX)"
-    $RT "$IP" netns exec "$NS_CTRL" candump -r 33554432 -L vxcan0 > "$CAPTURE" &
-    CANDUMP_PID=$!
-    sleep 0.3
+    fault_emu_wait "$dir" emu
+    fault_candump_start
     # shellcheck disable=SC2086
-    timeout $((fd + 60)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan0 --side controller \
-        --duration "$fd" --quiet $fargs --out "$dir/ctrl" > "$dir/ctrl.stdout" 2>&1
+    timeout $((fd + FAULT_SLACK)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan0 --side controller \
+        --duration "$fd" --quiet $FCTRL_ARGS $FAULT_CTRL_EXTRA $fargs --out "$dir/ctrl" > "$dir/ctrl.stdout" 2>&1
     echo $? > "$dir/ctrl.exit"
+    fault_emu_stop "$dir" emu
     wait "$EMU_PID"
     fault_capture_done "$dir"
 }
@@ -309,44 +370,79 @@ fault_capture_done() {
     sync
     step "faults: $(basename "$1"): controller exited $(cat "$1/ctrl.exit"), $(wc -l < "$1/candump.log") frames captured"
 }
-# kill_case D KILL_AT_S DOWN_S: the emulator process is SIGKILLed KILL_AT_S after the
-# controller started and a new one started DOWN_S later, in the same namespace.
+# kill_case D AFTER_FB DOWN_S [NAME [KILL]]: the emulator process is SIGKILLed once
+# candump has captured AFTER_FB FIN_FB frames (the loop is running: a starved
+# guest's controller may take seconds to its first cycle, so a fixed delay could
+# kill the emulator before it ever answered), and a new one is started DOWN_S
+# later in the same namespace. kill.txt: guest uptime and the FIN_FB frames
+# candump had written at each step (the checker places the kill in the capture
+# with it). KILL=0: the same case without the kill (the negative control).
 kill_case() {
-    fd="$1"; kill_at="$2"; down="$3"
-    dir="$OUT/faults/emulator-killed"; mkdir -p "$dir/emu" "$dir/emu2" "$dir/ctrl"
-    step "faults: emulator-killed: SIGKILL at +$kill_at s, restart $down s later"
-    "$IP" netns exec "$NS_EMU" $RT_EMU "$BENCH" run "$FAULT_SCENARIO" --bus vxcan1 --side emulators \
-        --duration $((fd + 3)) --quiet --out "$dir/emu" > "$dir/emu.stdout" 2>&1 &
+    fd="$1"; after_fb="$2"; down="$3"; name="${4:-emulator-killed}"; dokill="${5:-1}"
+    dir="$OUT/faults/$name"; mkdir -p "$dir/emu" "$dir/emu2" "$dir/ctrl"
+    step "faults: $name ($FAULT_CLOCK clock): SIGKILL after $after_fb FIN_FB, restart $down s later (kill=$dokill)"
+    fault_emu_start "$dir" emu
     EMU_PID=$!
-    sleep 1
-    CAPTURE="$(mktemp /tmp/candump.XXXXXX)"
-    $RT "$IP" netns exec "$NS_CTRL" candump -r 33554432 -L vxcan0 > "$CAPTURE" &
-    CANDUMP_PID=$!
-    sleep 0.3
-    ( timeout $((fd + 60)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan0 \
-        --side controller --duration "$fd" --quiet --out "$dir/ctrl" > "$dir/ctrl.stdout" 2>&1
+    fault_emu_wait "$dir" emu
+    fault_candump_start
+    # shellcheck disable=SC2086
+    ( timeout $((fd + FAULT_SLACK)) "$IP" netns exec "$NS_CTRL" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan0 \
+        --side controller --duration "$fd" --quiet $FCTRL_ARGS $FAULT_CTRL_EXTRA --out "$dir/ctrl" > "$dir/ctrl.stdout" 2>&1
       echo $? > "$dir/ctrl.exit" ) &
     CTRL_PID=$!
-    sleep "$kill_at"
-    # `ip netns exec` execs the bench in place: EMU_PID is the bench itself.
-    kill -KILL "$EMU_PID" 2>/dev/null; wait "$EMU_PID" 2>/dev/null
-    echo "$(uptime_s) killed" >> "$dir/kill.txt"
-    sleep "$down"
-    ( timeout $((fd + 60)) $RT_EMU "$IP" netns exec "$NS_EMU" "$BENCH" run "$FAULT_SCENARIO" --bus vxcan1 \
-        --side emulators --duration $((fd - kill_at - down + 3)) --quiet --out "$dir/emu2" > "$dir/emu2.stdout" 2>&1
-      echo $? > "$dir/emu2.exit" ) &
-    EMU2_PID=$!
-    echo "$(uptime_s) restarted" >> "$dir/kill.txt"
+    i=0; n=0
+    while [ "$n" -lt "$after_fb" ] && [ "$i" -lt 600 ] && [ ! -f "$dir/ctrl.exit" ]; do
+        sleep 0.1; i=$((i + 1)); n="$(grep -c ' 181#' "$CAPTURE")"
+    done
+    echo "$(uptime_s) fin_fb_seen $n" >> "$dir/kill.txt"
+    if [ "$dokill" = 1 ]; then
+        kill -KILL "$(cat "$dir/emu.pid")" 2>/dev/null
+        wait "$EMU_PID" 2>/dev/null
+        echo "$(uptime_s) killed $(grep -c ' 181#' "$CAPTURE")" >> "$dir/kill.txt"
+        sleep "$down"
+        echo "$(uptime_s) restarting $(grep -c ' 181#' "$CAPTURE")" >> "$dir/kill.txt"
+        fault_emu_start "$dir" emu2
+        EMU2_PID=$!
+    fi
     wait "$CTRL_PID"
-    wait "$EMU2_PID" 2>/dev/null
+    if [ "$dokill" = 1 ]; then
+        fault_emu_stop "$dir" emu2; wait "$EMU2_PID" 2>/dev/null
+    else
+        fault_emu_stop "$dir" emu; wait "$EMU_PID" 2>/dev/null
+    fi
     fault_capture_done "$dir"
 }
 if [ "${FAULTS:-0}" = 1 ]; then
-    FD="${FAULT_D:-4}"
-    fault_case drop-10pct "$FD" "drop:p=0.1@1+1"
-    fault_case drop-burst-200 "$FD" "drop:burst=200,id=0x181,dir=rx@1"
-    fault_case corrupt "$FD" "corrupt:id=0x182,dir=rx@1+0.5"
-    kill_case "${FAULT_KILL_D:-10}" 3 1
+    mkdir -p "$OUT/faults"
+    FAULT_CTRL_EXTRA=""
+    if [ "$FAULT_CLOCK" = sync ]; then
+        FD="${FAULT_D:-2}"
+        CASES="drop-10pct drop-burst-20 corrupt emulator-killed"
+        # 3 s: each lost frame costs a window, so 1 s held only ≈ 5 drops.
+        fault_case drop-10pct "$FD" "drop:p=0.1@1+3"
+        fault_case drop-burst-20 "$FD" "drop:burst=20,id=0x181,dir=rx@1"
+        fault_case corrupt "$FD" "corrupt:id=0x182,dir=rx@1+2"
+        kill_case "${FAULT_KILL_D:-3}" 500 1.5
+    else
+        FD="${FAULT_D:-4}"
+        CASES="drop-10pct drop-burst-200 corrupt emulator-killed"
+        fault_case drop-10pct "$FD" "drop:p=0.1@1+1"
+        fault_case drop-burst-200 "$FD" "drop:burst=200,id=0x181,dir=rx@1"
+        fault_case corrupt "$FD" "corrupt:id=0x182,dir=rx@1+0.5"
+        kill_case "${FAULT_KILL_D:-10}" 500 1
+    fi
+    # FAULT_CONTROLS=1: negative controls, each expected to FAIL its gates
+    # (check_vcan_faults.py passes a control only when its gate failed for the
+    # expected reason): the burst with the detection disabled
+    # ($FAULT_SCENARIO_NODETECT: sensor_timeout_cycles = 10^6, run.sh writes it), and the kill case without the kill.
+    if [ "${FAULT_CONTROLS:-0}" = 1 ]; then
+        fs="$FAULT_SCENARIO"; FAULT_SCENARIO="$FAULT_SCENARIO_NODETECT"
+        fault_case control-burst-undetected "$FD" "drop:burst=20,id=0x181,dir=rx@1"
+        FAULT_SCENARIO="$fs"
+        kill_case "${FAULT_KILL_D:-3}" 500 1.5 control-not-killed 0
+        CASES="$CASES control-burst-undetected control-not-killed"
+    fi
+    printf 'clock=%s\nwindow_ms=%s\nrelease_ms=%s\ncases=%s\n' "$FAULT_CLOCK" "$FAULT_WINDOW_MS" "$FAULT_RELEASE_MS" "$CASES" > "$OUT/faults/campaign.txt"
 fi
 
 # IDENTIFY (guest.env): `bench identify` over kernel vcan, one process with

@@ -170,13 +170,20 @@ if [ "${HILBENCH_VCAN_IDENTIFY:-1}" = 1 ]; then
     printf 'IDENTIFY="$SHARE/mivida-lockstep.toml"\nIDENTIFY_ARGS="%s"\n' "$GUEST_IDENTIFY_ARGS" >> "$SHARE/guest.env"
 fi
 # The guest's fault campaign (guest-test.sh FAULTS=1, judged by check_vcan_faults.py):
-# the fin servo with stop_on_alarm on, so an alarm commands the safe state.
-# Opt-in (HILBENCH_VCAN_FAULTS=1) until it has passed in CI: its one run so far
-# (2026-12-14, host load 15) failed its gates (tests/vcan-guest/README.md).
-if [ "${HILBENCH_VCAN_FAULTS:-0}" = 1 ]; then
+# the fin servo with stop_on_alarm on, so an alarm commands the safe state. On by
+# default (HILBENCH_VCAN_FAULTS=0 skips it), on the SYNC-clocked plant clock
+# (HILBENCH_VCAN_FAULTS_CLOCK=wall: the wall-clock campaign; tests/vcan-guest/README.md);
+# HILBENCH_VCAN_FAULTS_WINDOW_MS: the controller's lockstep window (default 200);
+# HILBENCH_VCAN_FAULTS_CONTROLS=1 adds the negative controls (each must fail its gate).
+if [ "${HILBENCH_VCAN_FAULTS:-1}" = 1 ]; then
     sed 's/^stop_on_alarm = false/stop_on_alarm = true/' "$REPO/scenarios/fin-servo.toml" > "$SHARE/fin-servo-stop.toml"
     grep -q '^stop_on_alarm = true' "$SHARE/fin-servo-stop.toml" || { log "fin-servo.toml: no stop_on_alarm line to turn on"; exit 2; }
-    printf 'FAULTS=1\nFAULT_SCENARIO="$SHARE/fin-servo-stop.toml"\n' >> "$SHARE/guest.env"
+    # The negative control's scenario: the same with the sensor timeout out of reach.
+    sed 's/^sensor_timeout_cycles = [0-9]*/sensor_timeout_cycles = 1000000/' "$SHARE/fin-servo-stop.toml" > "$SHARE/fin-servo-nodetect.toml"
+    grep -q '^sensor_timeout_cycles = 1000000' "$SHARE/fin-servo-nodetect.toml" || { log "fin-servo.toml: no sensor_timeout_cycles line"; exit 2; }
+    printf 'FAULTS=1\nFAULT_SCENARIO="$SHARE/fin-servo-stop.toml"\nFAULT_SCENARIO_NODETECT="$SHARE/fin-servo-nodetect.toml"\n' >> "$SHARE/guest.env"
+    printf 'FAULT_CLOCK=%s\nFAULT_WINDOW_MS=%s\nFAULT_CONTROLS=%s\n' "${HILBENCH_VCAN_FAULTS_CLOCK:-sync}" \
+        "${HILBENCH_VCAN_FAULTS_WINDOW_MS:-200}" "${HILBENCH_VCAN_FAULTS_CONTROLS:-0}" >> "$SHARE/guest.env"
 fi
 if [ "$MODE" = auto ]; then
     if python3 -c 'import socket; socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)' 2>/dev/null; then
@@ -209,7 +216,7 @@ for sc in $SCENARIOS; do
     log "check: $sc"
     python3 "$HERE/check_vcan_run.py" "$SHARE/out/$sc" --ref "$REF/$sc" || crc=1
 done
-if [ "${HILBENCH_VCAN_FAULTS:-0}" = 1 ]; then
+if [ "${HILBENCH_VCAN_FAULTS:-1}" = 1 ]; then
     log "check: fault campaign"
     python3 "$HERE/check_vcan_faults.py" "$SHARE/out/faults" || crc=1
 fi
