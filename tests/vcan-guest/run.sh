@@ -19,6 +19,8 @@
 #   HILBENCH_BENCH_BIN   use this static bench binary instead of building one
 #   HILBENCH_MODE        auto (default) | qemu | host
 #   HILBENCH_ACCEL, HILBENCH_GUEST_TIMEOUT: see run-guest.sh
+#   HILBENCH_VCAN_FAULTS=0 skips the fault campaign (default on; _CLOCK=sync|wall,
+#   _WINDOW_MS, _CONTROLS=1: see below and tests/vcan-guest/README.md)
 set -euo pipefail
 
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
