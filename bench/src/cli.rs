@@ -55,6 +55,8 @@ enum Command {
         seed: Option<u64>,
         /// MIVIDA LPV scenarios (mivida-fixed, mivida-sweep, mivida-fast): the
         /// designed controller (`bench design mivida` writes DIR/controller.json).
+        /// Autopilot scenarios: the run-time tables file, read when it exists
+        /// (designed for the same inputs), else designed and written there.
         #[arg(long)]
         controller: Option<PathBuf>,
         /// MIVIDA LPV scenarios: hold the shaker at this frequency, Hz (e.g. 35,

@@ -45,6 +45,31 @@ pub async fn run(o: ExperimentOptions) -> Result<Outcome, BenchError> {
     let lpv = loaded
         .as_ref()
         .is_some_and(|sc| sc.scenario.controller.kind == "mivida_lpv");
+    // The autopilot with its run-time tables from a file (`--controller FILE`,
+    // crate::design::autopilot_tables): built here, flown by the run.
+    if let (Some(sc), Some(path)) = (
+        loaded
+            .as_ref()
+            .filter(|sc| sc.scenario.controller.kind == "autopilot"),
+        o.controller.as_ref(),
+    ) {
+        if o.rho_hz.is_some() {
+            return Err(BenchError::Config(
+                "--rho-hz is for the MIVIDA LPV scenarios, not the autopilot".into(),
+            ));
+        }
+        let c: Option<Box<dyn controllers::Controller>> =
+            if o.run.side == crate::run::Side::Emulators {
+                None
+            } else {
+                Some(Box::new(crate::graph::autopilot(sc, Some(path))?))
+            };
+        let (summary, _, _, _) = crate::run::run_with_samples_faulted(o.run, c, o.faults).await?;
+        return Ok(Outcome {
+            summary,
+            report: None,
+        });
+    }
     if lpv || o.controller.is_some() || o.rho_hz.is_some() {
         let summary = crate::lpv_experiment::run(crate::lpv_experiment::LpvRunOptions {
             run: o.run,

@@ -363,7 +363,7 @@ pub fn controller(sc: &LoadedScenario) -> Result<Box<dyn Controller>, BenchError
                 })?;
             Ok(Box::new(c))
         }
-        "autopilot" => autopilot(sc).map(|c| Box::new(c) as Box<dyn Controller>),
+        "autopilot" => autopilot(sc, None).map(|c| Box::new(c) as Box<dyn Controller>),
         // The MIVIDA LPV law from `[controller.params] controller_file`
         // (`bench run … --controller FILE` goes through `crate::lpv_experiment`).
         "mivida_lpv" => crate::lpv_experiment::build_controller(sc, None)
@@ -426,9 +426,14 @@ fn default_disturbance_band() -> f64 {
 }
 
 /// The gain-scheduled autopilot, designed now from its design configuration
-/// (≈ 0.1 s), so that the controller always matches the design code.
-fn autopilot(
+/// (≈ 1 s), so that the controller always matches the design code; with
+/// `tables_file` (`bench run … --controller FILE`) its run-time tables come
+/// from FILE when it exists (refused unless designed for the same inputs)
+/// and are designed and written there when it does not
+/// ([`crate::design::autopilot_tables`]).
+pub fn autopilot(
     sc: &LoadedScenario,
+    tables_file: Option<&std::path::Path>,
 ) -> Result<controllers::autopilot::AutopilotController, BenchError> {
     use crate::design::autopilot::{tables, AutopilotDesignConfig, DEFAULT_CONFIG};
     let err = |e: String| BenchError::Scenario(format!("{}: [controller.params]: {e}", sc.origin));
@@ -454,15 +459,40 @@ fn autopilot(
             )))
         }
     };
-    let t = tables(
-        &cfg,
-        p.schedule,
-        overlaps,
-        p.max_fin_rad,
-        p.plant_grid_step,
-        1.0 / sc.scenario.cycle_hz,
-        (p.disturbance_t_s, p.disturbance_band_g),
-    )?;
+    let cycle_s = 1.0 / sc.scenario.cycle_hz;
+    let disturbance = (p.disturbance_t_s, p.disturbance_band_g);
+    let design = || {
+        tables(
+            &cfg,
+            p.schedule,
+            overlaps,
+            p.max_fin_rad,
+            p.plant_grid_step,
+            cycle_s,
+            disturbance,
+        )
+    };
+    let t = match tables_file {
+        None => design()?,
+        Some(path) => {
+            use crate::design::autopilot_tables as file;
+            // The plant's scenario text too: the design reads its [emulator].
+            let plant = crate::scenario::load(&cfg.scenario)
+                .map(|s| s.text)
+                .unwrap_or_default();
+            let inputs = file::fingerprint(&format!(
+                "{cfg:?}|{:?}|{overlaps:?}|{}|{}|{cycle_s}|{disturbance:?}|{plant}",
+                p.schedule, p.max_fin_rad, p.plant_grid_step
+            ));
+            if path.exists() {
+                file::read(path, &inputs)?
+            } else {
+                let t = design()?;
+                file::write(path, &t, &inputs)?;
+                t
+            }
+        }
+    };
     controllers::autopilot::AutopilotController::new(t).map_err(|e| err(e.to_string()))
 }
 

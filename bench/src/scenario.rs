@@ -71,6 +71,10 @@ pub const EMBEDDED: &[(&str, &str)] = &[
         "autopilot-compare",
         include_str!("../../scenarios/autopilot-compare.toml"),
     ),
+    (
+        "autopilot-steps-long",
+        include_str!("../../scenarios/autopilot-steps-long.toml"),
+    ),
 ];
 
 /// The scenario `bench run` uses when none is given.

@@ -46,6 +46,15 @@
 //! feedback loop of the certificate is unchanged, and the steady state is
 //! still η = r by the argument above whatever δ_ff is.
 //!
+//! As flown, the trim feedforward is s_ff · δ_ff(r, ρ) through a first-order
+//! lag of time constant τ_ff (`trim_ff_scale`, `trim_ff_tau_s` in
+//! designs/autopilot.toml; 1 and 0: all of it, at once): δ* is the NOMINAL
+//! airframe's trim, and under the moment-coefficient uncertainty
+//! (autopilot-robust) a draw that needs less fin overshoots by the excess,
+//! which only W1's slow integrator removes. Still a feedforward of (r, ρ).
+//! Likewise the integrator feedforward below flies s_ξ · N_x,ξ Δr
+//! (`integrator_ff_scale`, default 1).
+//!
 //! Reference feedforward of W1's integrator: when r changes between cycles
 //! by Δr, ξ and its estimate x̂_ξ jump by N_x,ξ(ρ) Δr, so that the fin
 //! gets the new command's (linear) trim k z N_x,ξ Δr at once instead of
@@ -188,6 +197,12 @@ pub struct AutopilotTables {
     pub trim_eta_min_g: f64,
     /// Step of the trim tables' η grid, g.
     pub trim_eta_step_g: f64,
+    /// Fraction of the trim feedforward flown, s_ff (module doc; 1: all).
+    pub trim_ff_scale: f64,
+    /// Time constant of the trim feedforward's first-order lag, s (0: none).
+    pub trim_ff_tau_s: f64,
+    /// Fraction of W1's integrator feedforward jump N_x,ξ Δr flown, s_ξ (1: all).
+    pub integrator_ff_scale: f64,
 }
 
 impl AutopilotTables {
@@ -245,6 +260,24 @@ impl AutopilotTables {
             )?;
         }
         ParamError::check(
+            self.trim_ff_scale.is_finite() && (0.0..=1.5).contains(&self.trim_ff_scale),
+            "controller.trim_ff_scale",
+            self.trim_ff_scale,
+            "must be within [0, 1.5]",
+        )?;
+        ParamError::check(
+            self.integrator_ff_scale.is_finite() && (0.0..=1.5).contains(&self.integrator_ff_scale),
+            "controller.integrator_ff_scale",
+            self.integrator_ff_scale,
+            "must be within [0, 1.5]",
+        )?;
+        ParamError::check(
+            self.trim_ff_tau_s.is_finite() && self.trim_ff_tau_s >= 0.0,
+            "controller.trim_ff_tau_s",
+            self.trim_ff_tau_s,
+            "must be finite and >= 0",
+        )?;
+        ParamError::check(
             self.max_fin_rad.is_finite() && self.max_fin_rad > 0.0,
             "controller.params.max_fin_rad",
             self.max_fin_rad,
@@ -283,6 +316,8 @@ pub struct AutopilotController {
     x_hat: VecS,
     xi: f64,
     x_w: f64,
+    /// The trim feedforward as flown (after scale and lag), rad.
+    ff: f64,
     mach_prev: f64,
     r_prev: f64,
     started: bool,
@@ -316,6 +351,7 @@ impl AutopilotController {
             x_hat: VecS::zeros(),
             xi: 0.0,
             x_w: 0.0,
+            ff: f64::NAN,
             mach_prev: f64::NAN,
             r_prev: f64::NAN,
             started: false,
@@ -435,6 +471,7 @@ impl Controller for AutopilotController {
         self.x_hat = VecS::zeros();
         self.xi = 0.0;
         self.x_w = 0.0;
+        self.ff = f64::NAN;
         self.r_prev = f64::NAN;
         self.started = false;
     }
@@ -488,7 +525,7 @@ impl Controller for AutopilotController {
         }
         if self.started && r != self.r_prev && self.r_prev.is_finite() {
             // Reference feedforward of W1's integrator (module doc).
-            let jump = p.n_x[NS - 2] * (r - self.r_prev);
+            let jump = self.t.integrator_ff_scale * p.n_x[NS - 2] * (r - self.r_prev);
             self.xi += jump;
             self.x_hat[NS - 2] += jump;
         }
@@ -496,8 +533,15 @@ impl Controller for AutopilotController {
         self.mach_prev = mach;
         let y_s = SVector::<f64, NY>::new(eta - p.eta0, p.w_q * (q - self.x_w));
         let u_s = (k * (self.x_hat - p.n_x * (r - p.eta0)))[(0, 0)];
-        let ff = self.trim_feedforward_rad(mach, r);
-        let raw = p.delta0 + ff + p.k * p.z * self.xi + p.k * u_s;
+        // Trim feedforward, scaled by s_ff and through its lag (exact over the
+        // cycle for the target held); at the first cycle it starts on its target.
+        let ff_target = self.t.trim_ff_scale * self.trim_feedforward_rad(mach, r);
+        self.ff = if self.ff.is_nan() || self.t.trim_ff_tau_s <= 0.0 {
+            ff_target
+        } else {
+            ff_target + (self.ff - ff_target) * (-self.t.cycle_s / self.t.trim_ff_tau_s).exp()
+        };
+        let raw = p.delta0 + self.ff + p.k * p.z * self.xi + p.k * u_s;
         let lim = self.t.max_fin_rad;
         let delta_c = raw.clamp(-lim, lim);
         let saturated = raw != delta_c;

@@ -54,6 +54,9 @@ fn process_does_not_allocate_across_an_overlap() {
             disturbance_band_g: 0.5,
             trim_eta_min_g: -40.0,
             trim_eta_step_g: 1.0,
+            trim_ff_scale: 0.8,
+            trim_ff_tau_s: 0.05,
+            integrator_ff_scale: 0.9,
         };
         let mut c = AutopilotController::new(t).unwrap();
         c.start();

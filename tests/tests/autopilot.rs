@@ -668,3 +668,105 @@ fn autopilot_schedules_compared() {
     }
     eprintln!("{}", rows.join("\n"));
 }
+
+/// `bench run AUTOPILOT --controller FILE` (the kernel-vcan guest's way of
+/// skipping the start-up design): FILE absent, the tables are designed and
+/// written; present, loaded; the flight is the same, figure for figure, as
+/// the one designed at run start; a file designed for other inputs (another
+/// design configuration) is refused, naming the file.
+#[test]
+fn autopilot_tables_file_round_trips_and_is_refused_for_other_inputs() {
+    let d = tempfile::tempdir().unwrap();
+    let tables = d.path().join("tables.json");
+    let fly = |extra: &[&str], out: &str| {
+        let out = d.path().join(out);
+        let mut args = vec![
+            "run",
+            "autopilot-robust",
+            "--sim-time",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = bench(&args);
+        (o, out)
+    };
+    let t = tables.to_str().unwrap();
+    let (o, plain) = fly(&[], "plain");
+    assert!(o.status.success(), "{}", text(&o));
+    let (o, written) = fly(&["--controller", t], "written");
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(tables.exists());
+    let (o, loaded) = fly(&["--controller", t], "loaded");
+    assert!(o.status.success(), "{}", text(&o));
+    let metrics = |dir: &std::path::Path| summary(dir)["metrics"].clone();
+    assert_eq!(metrics(&plain), metrics(&written));
+    assert_eq!(metrics(&plain), metrics(&loaded));
+    // Another design configuration: the same file no longer fits.
+    let cfg = d.path().join("design.toml");
+    let text_cfg = std::fs::read_to_string(root().join("designs/autopilot.toml")).unwrap();
+    std::fs::write(
+        &cfg,
+        text_cfg.replace("gamma_factor = 1.02", "gamma_factor = 1.05"),
+    )
+    .unwrap();
+    let sc = std::fs::read_to_string(root().join("scenarios/autopilot-robust.toml")).unwrap();
+    let sc = sc.replacen(
+        "plant_grid_step = 0.05\n",
+        &format!(
+            "plant_grid_step = 0.05\ndesign = {:?}\n",
+            cfg.to_str().unwrap()
+        ),
+        1,
+    );
+    let scp = d.path().join("other.toml");
+    std::fs::write(&scp, sc).unwrap();
+    let out = d.path().join("other");
+    let o = bench(&[
+        "run",
+        scp.to_str().unwrap(),
+        "--sim-time",
+        "--quiet",
+        "--controller",
+        t,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("designed for other inputs") && text(&o).contains("tables.json"),
+        "{}",
+        text(&o)
+    );
+}
+
+/// The steady state (scenario autopilot-steps-long: the steps of
+/// autopilot-steps held 3 s, each at the same starting Mach): every bound of
+/// the file holds, the steady-state error (mean |η − r| over each step's last
+/// 0.3 s) under the 0.5 %.
+#[test]
+fn autopilot_steps_held_reach_the_steady_state_within_half_a_percent() {
+    let d = tempfile::tempdir().unwrap();
+    let o = bench(&[
+        "run",
+        "autopilot-steps-long",
+        "--sim-time",
+        "--quiet",
+        "--out",
+        d.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m = &summary(d.path())["metrics"];
+    for name in [
+        "settling_s_max",
+        "overshoot_pct_max",
+        "steady_state_err_max",
+        "stable",
+        "steps",
+    ] {
+        assert_eq!(m[name]["pass"], true, "{name}: {}", m[name]);
+    }
+    let e = m["steady_state_err_max"]["value"].as_f64().unwrap();
+    assert!(e < 0.5, "steady-state error {e} %");
+}

@@ -223,7 +223,8 @@ def load_json(p: Path):
 # timing-dependent: under QEMU TCG cycles wake late by up to tens of ms, so
 # the fin command and the sensor samples the law sees are not the 1 kHz
 # loop's. In the guest they are printed beside the reference and NOT gated,
-# whatever the fraction of late cycles. What is gated for an autopilot flight
+# whatever the fraction of late cycles (in lockstep, --plant-clock sync, they
+# are gated after all: check_autopilot.py). What is gated for an autopilot flight
 # is the kernel-CAN behaviour (the generic checks above: record == candump,
 # E2E losses counted by the receivers) and loose flight sanity: the loop
 # stayed bounded (stable = 1: |η| < 60 g), Mach stayed in the flown envelope,
@@ -265,6 +266,10 @@ def autopilot_checks(rep: Report, summaries: dict, ref) -> None:
             if n in m or n in rm:
                 rep.add(f"autopilot: {n}", None,
                         f"vcan {val(n)}  sim {metric_value(rm.get(n))} (timing-dependent: not gated)")
+    # In lockstep (--plant-clock sync) the flight figures are gated after all:
+    # within the scenario's bounds and near the simulated bus's (check_autopilot.py).
+    from check_autopilot import autopilot_lockstep_checks  # beside this file
+    autopilot_lockstep_checks(rep, summaries, ref)
 
 
 def main(argv=None) -> int:

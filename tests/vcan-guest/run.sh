@@ -86,20 +86,17 @@ TIMES+=("static bench build: $(since "$t") s")
 
 # ------------------------------------------------------------------ reference
 # Scenarios flown in the guest (each also on the simulated bus in virtual
-# time as its reference) and the identification run. Not autopilot-steps:
-# its airframe and servo physics take ≈ 1 ms of host CPU per 1 ms cycle and
-# its start-up design ≈ 0.25 s, which under TCG did not reach the first
-# cycle within 65 s (measured 2026-12-14). Since then its start-up LMI
-# solve is cached from the reference run (TMPDIR below) and check_vcan_run.py
-# has autopilot checks (kernel CAN gated, flight figures not): run it with
-# HILBENCH_VCAN_SCENARIOS="autopilot-steps". robot-state-feedback runs with
+# time as its reference) and the identification run. robot-state-feedback runs with
 # 70-90 % of its cycles late under TCG: its control metrics are printed, not
 # gated (comparability gate), and the frames the starved guest's kernel drops
 # from its backlog after write() succeeded are gated on the kernel's own
 # softnet drop count and on the receivers' E2E loss counts (check_vcan_run.py).
 # mivida-fixed: the MIVIDA LPV law at 60 Hz (issue 4), its controller designed
 # on the host by scenarios/mivida-fixed.sh (cached); attenuation gated only at rate.
-SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo robot-state-feedback mivida-fixed}"
+# autopilot-steps: the pitch autopilot's full flight (issue 5) in lockstep, its
+# run-time tables designed on the host by scenarios/autopilot-steps.sh; flight
+# figures gated whenever lockstep held (check_autopilot.py).
+SCENARIOS="${HILBENCH_VCAN_SCENARIOS:-fin-servo robot-state-feedback mivida-fixed autopilot-steps}"
 # The identification is compared with the simulated bus's bit for bit (the
 # guest runs it on the SYNC-clocked plant clock, below), not against the 1 %
 # rule, which needs far longer experiments (docs/identification.md): 2 periods

@@ -90,6 +90,16 @@ pub struct AutopilotDesignConfig {
     /// clamped to the trim at ±trim_alpha_max_rad).
     #[serde(default = "default_trim_alpha_max")]
     pub trim_alpha_max_rad: f64,
+    /// Fraction of the trim feedforward's nonlinear part flown (1: all of it;
+    /// controllers::autopilot, `trim_ff_scale`).
+    #[serde(default = "default_trim_ff_scale")]
+    pub trim_ff_scale: f64,
+    /// First-order lag on the trim feedforward, s (0: none).
+    #[serde(default)]
+    pub trim_ff_tau_s: f64,
+    /// Fraction of W1's integrator feedforward jump flown (1: all of it).
+    #[serde(default = "default_trim_ff_scale")]
+    pub integrator_ff_scale: f64,
     /// The operating points and their weights.
     pub points: Vec<PointWeights>,
 }
@@ -100,6 +110,10 @@ fn default_trim_eta_max() -> f64 {
 fn default_trim_eta_step() -> f64 {
     0.5
 }
+fn default_trim_ff_scale() -> f64 {
+    1.0
+}
+
 fn default_trim_alpha_max() -> f64 {
     25f64.to_radians()
 }
@@ -225,6 +239,15 @@ impl AutopilotDesignConfig {
                 "trim_eta_step_g",
                 "at most 20,000 table entries per Mach",
             ));
+        }
+        if !(c.trim_ff_scale.is_finite() && (0.0..=1.5).contains(&c.trim_ff_scale)) {
+            return Err(cfg_err("trim_ff_scale", "must be within [0, 1.5]"));
+        }
+        if !(c.integrator_ff_scale.is_finite() && (0.0..=1.5).contains(&c.integrator_ff_scale)) {
+            return Err(cfg_err("integrator_ff_scale", "must be within [0, 1.5]"));
+        }
+        if !(c.trim_ff_tau_s.is_finite() && c.trim_ff_tau_s >= 0.0) {
+            return Err(cfg_err("trim_ff_tau_s", "must be finite and >= 0 s"));
         }
         if !(c.trim_alpha_max_rad.is_finite()
             && c.trim_alpha_max_rad > 0.0
@@ -755,6 +778,9 @@ pub fn tables(
         disturbance_band_g: disturbance.1,
         trim_eta_min_g: -cfg.trim_eta_max_g,
         trim_eta_step_g: cfg.trim_eta_step_g,
+        trim_ff_scale: cfg.trim_ff_scale,
+        trim_ff_tau_s: cfg.trim_ff_tau_s,
+        integrator_ff_scale: cfg.integrator_ff_scale,
     })
 }
 

@@ -7,5 +7,6 @@
 
 pub mod autopilot;
 pub mod autopilot_lmi;
+pub mod autopilot_tables;
 pub mod mivida;
 pub mod mivida_report;
