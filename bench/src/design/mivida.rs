@@ -110,6 +110,20 @@ pub struct MividaDesignConfig {
     /// (`SolveOptions::compact_rate`). Default false (the 6m-row form).
     #[serde(default)]
     pub compact_rate: bool,
+    /// Algorithm 1's series derived from the no-rate series (η² = η₀²/2 − ζ²,
+    /// same K: `controllers::lpv::rate_bounded_from_norate`) instead of solved.
+    /// Default false (both solved).
+    #[serde(default)]
+    pub alg1_from_norate: bool,
+    /// Every SDP's first attempt with the robust settings (100× static
+    /// regularisation), the retry with clarabel's defaults
+    /// (`SolveOptions::robust_first`). Default false.
+    #[serde(default)]
+    pub robust_first: bool,
+    /// Algorithm 2's bisection also stops once its bracket is narrower than
+    /// this, Hz (0, the default: only `alg2_rel_tol`).
+    #[serde(default)]
+    pub alg2_tol_hz: f64,
 }
 
 fn default_tol() -> f64 {
@@ -166,6 +180,13 @@ impl MividaDesignConfig {
             ("solver_tol", c.solver_tol),
         ] {
             pos(n, v)?;
+        }
+        if !(c.alg2_tol_hz.is_finite() && c.alg2_tol_hz >= 0.0) {
+            return Err(cfg_err(
+                origin,
+                "alg2_tol_hz",
+                format!("{} must be finite and ≥ 0", c.alg2_tol_hz),
+            ));
         }
         if !(c.eta_ref_hz.is_finite() && c.eta_ref_hz >= 0.0) {
             return Err(cfg_err(
@@ -263,6 +284,7 @@ impl MividaDesignConfig {
             tol_gap: self.solver_tol,
             eta_ref_hz: self.eta_ref_hz,
             compact_rate: self.compact_rate,
+            robust_first: self.robust_first,
             ..SolveOptions::default()
         }
     }
@@ -423,6 +445,9 @@ pub struct Certified {
     pub cert: Certificate,
     /// Grid it was checked on, Hz.
     pub grid_hz: Vec<f64>,
+    /// The data-only check beside the eigenvalues: the generalised Nyquist
+    /// count from the identified FRF at the same frozen θ (Err: refused, why).
+    pub nyquist: Result<Vec<lpv::NyquistCount>, String>,
 }
 
 /// Algorithm 2's η (Hz), its multiplier and its bisection steps (η, feasible, margin).
@@ -516,10 +541,27 @@ fn run_cert(
     };
     let cert = certify(notch, &g, &p2, &p1, k, mult, Some(&plant.ss), &cc)
         .map_err(|e| BenchError::Config(format!("certificate ({name}): {e}")))?;
+    // The identified FRF (physical units) on the certificate grid inside the
+    // data band, frozen θ as the eigenvalue sweep's.
+    let (lo, hi) = data.range_hz();
+    let ng: Vec<f64> = g.iter().copied().filter(|&f| f >= lo && f <= hi).collect();
+    let scale = Complex::new(data.p2_scale, 0.0);
+    let p_at = |f: f64| data.at(f).p2 * scale;
+    let nyquist = lpv::nyquist_sweep(
+        notch,
+        cert.rho_interval_hz,
+        cfg.frozen_count,
+        k,
+        &p_at,
+        &ng,
+        &lpv::NyquistConfig::default(),
+    )
+    .map_err(|e| e.to_string());
     Ok(Certified {
         name,
         cert,
         grid_hz: g,
+        nyquist,
     })
 }
 
@@ -545,7 +587,15 @@ pub fn run(
         zeta_hz: cfg.zeta_hz,
     };
     let (cfg_nr, cfg_a1) = (cfg.alg1(Channel::NoRate), cfg.alg1(ch));
-    let (norate, alg1) = if cfg.parallel {
+    let (norate, alg1) = if cfg.alg1_from_norate {
+        log(
+            "no-rate baseline (ref. [17]); Algorithm 1 derived from it (η² = η₀²/2 − ζ², same K) …",
+        );
+        let norate =
+            algorithm1(&data, &notch, &cfg_nr, Some(&plant.ss), None, &mut log).map_err(dz)?;
+        let alg1 = lpv::rate_bounded_from_norate(&norate, cfg.zeta_hz).map_err(dz)?;
+        (norate, alg1)
+    } else if cfg.parallel {
         log("no-rate baseline (ref. [17]) and Algorithm 1 (rate-bounded), on two threads …");
         let (data, notch, ss) = (&data, &notch, &plant.ss);
         let (rn, ra) = std::thread::scope(|sc| {
@@ -630,6 +680,7 @@ pub fn run(
         let a2cfg = Alg2Config {
             channel: ch,
             rel_tol: cfg.alg2_rel_tol,
+            tol_hz: cfg.alg2_tol_hz,
             eta_max_hz: cfg.alg2_eta_max_hz,
             min_margin: 1e-7,
             solve: cfg.solve(),
@@ -692,11 +743,13 @@ pub fn run(
     };
     for c in &certs {
         log(&format!(
-            "certificate {}: {} freqs, η claimed {:.3} certified {:.3} Hz → [{:.2}, {:.2}] Hz, IQC margin {:.2e}, perf margin {:.3}, frozen worst radius {:.5}: {}",
+            "certificate {}: {} freqs, η claimed {:.3} (IQC margin there {:.2e}) certified {:.3} Hz ({}) → [{:.2}, {:.2}] Hz, IQC margin {:.2e}, perf margin {:.3}, frozen worst radius {:.5}: {}",
             c.name,
             c.cert.n_freqs,
             c.cert.eta_claimed_hz,
+            c.cert.iqc_margin_claimed,
             c.cert.eta_certified_hz,
+            c.cert.family,
             c.cert.rho_interval_hz[0],
             c.cert.rho_interval_hz[1],
             c.cert.iqc_margin,
@@ -704,6 +757,7 @@ pub fn run(
             c.cert.frozen.as_ref().map(|f| f.worst_radius).unwrap_or(f64::NAN),
             if c.cert.ok { "ok" } else { "FAILED" }
         ));
+        log(&format!("certificate {}: {}", c.name, nyquist_text(c)));
     }
     let final_cert = certs.iter().rev().find(|c| {
         c.name != "norate"
@@ -718,17 +772,22 @@ pub fn run(
             .find(|c| c.name == name)
             .map(|c| c.cert.rho_interval_hz)
     };
+    // certificate_ok: every rate-bounded interval reported (Algorithm 1's,
+    // Algorithm 2's) is certified as reported: IQC (2) at the certified η
+    // (backed off from the claim where needed), performance, frozen θ.
+    // The no-rate baseline's own verdict is `certificate_norate_ok`.
     let cert_ok = final_cert.is_some_and(|c| c.cert.ok)
         && certs
             .iter()
             .filter(|c| c.name != "norate")
-            .all(|c| c.cert.frozen.as_ref().is_some_and(|f| f.stable));
+            .all(|c| c.cert.ok);
     let fc = final_cert.map(|c| &c.cert);
     let summary = json!({
         "schema": "hilbench.mivida_design.v1",
         "frf": frf_path.display().to_string(),
         "order": cfg.order,
-        "sdp": {"lifted": cfg.lifted, "kkt_solver": cfg.kkt_solver, "chordal": cfg.chordal},
+        "sdp": {"lifted": cfg.lifted, "kkt_solver": cfg.kkt_solver, "chordal": cfg.chordal,
+            "robust_first": cfg.robust_first, "alg1_from_norate": cfg.alg1_from_norate},
         "metrics": {
             "eta_norate": norate.eta_hz,
             "eta_alg1": alg1.eta_hz,
@@ -738,6 +797,7 @@ pub fn run(
             "rho_interval_alg2_hz": interval("alg2"),
             "certificate_ok": cert_ok,
             "certificate_final": final_cert.map(|c| c.name),
+            "certificate_norate_ok": certs.iter().find(|c| c.name == "norate").map(|c| c.cert.ok),
             "certificate_iqc_margin": fc.map(|c| c.iqc_margin),
             "certificate_perf_margin": fc.map(|c| c.perf_margin),
             "certificate_frozen_worst_radius": fc.and_then(|c| c.frozen.as_ref().map(|f| f.worst_radius)),
@@ -754,10 +814,16 @@ pub fn run(
             "rho_interval_hz": c.cert.rho_interval_hz,
             "iqc_margin": c.cert.iqc_margin,
             "iqc_margin_claimed": c.cert.iqc_margin_claimed,
+            "multiplier_family": c.cert.family,
             "iqc_worst_f_hz": c.cert.iqc_worst_f_hz,
             "perf_margin": c.cert.perf_margin,
             "perf_worst_f_hz": c.cert.perf_worst_f_hz,
             "frozen_worst_radius": c.cert.frozen.as_ref().map(|f| f.worst_radius),
+            "nyquist_stable": c.nyquist.as_ref().ok().map(|v| v.iter().all(|n| n.stable())),
+            "nyquist_counts": c.nyquist.as_ref().ok().map(|v| v.iter().map(|n| json!({
+                "rho_hz": n.rho_hz, "winding": n.winding, "open_loop_unstable": n.open_loop_unstable,
+                "closed_loop_unstable": n.closed_loop_unstable, "n_evaluated": n.n_evaluated})).collect::<Vec<_>>()),
+            "nyquist_refused": c.nyquist.as_ref().err(),
             "ok": c.cert.ok,
         })).collect::<Vec<_>>(),
         "iterations": {
@@ -802,13 +868,44 @@ pub fn run(
     Ok(design)
 }
 
+/// One line on the Nyquist sweep of a certificate, for the log and the report.
+pub fn nyquist_text(c: &Certified) -> String {
+    match &c.nyquist {
+        Ok(v) => {
+            let bad: Vec<String> = v
+                .iter()
+                .filter(|n| !n.stable())
+                .map(|n| format!("ρ {:.2} Hz: Z = {}", n.rho_hz, n.closed_loop_unstable))
+                .collect();
+            let p = v.first().map(|n| n.open_loop_unstable).unwrap_or(0);
+            let evals = v.iter().map(|n| n.n_evaluated).max().unwrap_or(0);
+            if bad.is_empty() {
+                format!(
+                    "Nyquist count on the identified FRF: all {} frozen θ stable (W = P_ol = {p} unstable open-loop poles of K; ≤ {evals} frequencies with refinement)",
+                    v.len()
+                )
+            } else {
+                format!(
+                    "Nyquist count on the identified FRF: UNSTABLE at {} of {} frozen θ ({})",
+                    bad.len(),
+                    v.len(),
+                    bad.join(", ")
+                )
+            }
+        }
+        Err(e) => format!("Nyquist count refused: {e}"),
+    }
+}
+
 fn iters_json(r: &Alg1Result) -> Value {
     json!(r
         .iterations
         .iter()
         .map(|i| json!({"eta_hz": i.eta_hz, "status": i.status, "grid": i.grid_len, "solve_s": i.solve_s,
             "refinements": i.refinements, "fine_stab_violation": i.fine_stab_violation,
-            "fine_perf_violation": i.fine_perf_violation, "radius_theta_bar": i.radius_at_theta_bar}))
+            "fine_perf_violation": i.fine_perf_violation, "radius_theta_bar": i.radius_at_theta_bar,
+            "nyquist_unstable_theta_bar": i.nyquist_unstable.as_ref().ok(),
+            "nyquist_refused": i.nyquist_unstable.as_ref().err()}))
         .collect::<Vec<_>>())
 }
 

@@ -5,7 +5,7 @@
 
 use super::mivida::{sens_sigma, ExactPlant, MividaDesign, MividaDesignConfig};
 use crate::BenchError;
-use controllers::lpv::{lmis, DesignData, Multiplier, Notch};
+use controllers::lpv::{lmis, DesignData, Notch};
 
 use crate::svg_plot::Series;
 
@@ -96,39 +96,27 @@ pub fn html(
     let mut iqc: Vec<Series> = Vec::new();
     let mut frozen: Vec<Series> = Vec::new();
     for c in &d.certs {
-        let (kk, ch, mult) = match c.name {
-            "norate" => (
-                &d.norate.k,
-                lmis::Channel::NoRate,
-                Multiplier::alg1(3, c.cert.eta_certified_hz, lmis::Channel::NoRate),
-            ),
+        // The multiplier that certified the interval (certify::Certificate::multiplier).
+        let mult = c.cert.multiplier.clone();
+        let (kk, ch) = match c.name {
+            "norate" => (&d.norate.k, lmis::Channel::NoRate),
             "alg1" => (
                 k,
                 lmis::Channel::RateBounded {
                     zeta_hz: cfg.zeta_hz,
                 },
-                Multiplier::alg1(
-                    3,
-                    c.cert.eta_certified_hz,
+            ),
+            _ => {
+                if d.alg2.is_none() {
+                    continue;
+                }
+                (
+                    k,
                     lmis::Channel::RateBounded {
                         zeta_hz: cfg.zeta_hz,
                     },
-                ),
-            ),
-            _ => match &d.alg2 {
-                Some((_, m, _)) => {
-                    let mut m = m.clone();
-                    m.eta_hz = c.cert.eta_certified_hz;
-                    (
-                        k,
-                        lmis::Channel::RateBounded {
-                            zeta_hz: cfg.zeta_hz,
-                        },
-                        m,
-                    )
-                }
-                None => continue,
-            },
+                )
+            }
         };
         let (cp2, _) = plant.frf(&c.grid_hz)?;
         let v: Vec<(f64, f64)> = c
@@ -186,16 +174,44 @@ pub fn html(
         "[16, 104]",
     ));
     h.push_str("</table>");
-    h.push_str("<h2>Certificate</h2><table><tr><th>design</th><th>freqs</th><th>η claimed</th><th>η certified</th><th>IQC margin</th><th>worst at (Hz)</th><th>perf margin</th><th>worst at (Hz)</th><th>frozen worst radius</th><th>ok</th></tr>");
+    h.push_str("<h2>Certificate</h2><table><tr><th>design</th><th>freqs</th><th>η claimed</th><th>η certified</th><th>multiplier family</th><th>IQC margin at claim</th><th>IQC margin</th><th>worst at (Hz)</th><th>perf margin</th><th>worst at (Hz)</th><th>frozen worst radius</th><th>ok</th></tr>");
     for c in &d.certs {
         let x = &c.cert;
         h.push_str(&format!(
-            "<tr><td>{}</td><td>{}</td><td>{:.4}</td><td>{:.4}</td><td>{:.3e}</td><td>{:.2}</td><td>{:.4}</td><td>{:.2}</td><td>{:.6}</td><td>{}</td></tr>",
-            c.name, x.n_freqs, x.eta_claimed_hz, x.eta_certified_hz, x.iqc_margin, x.iqc_worst_f_hz, x.perf_margin, x.perf_worst_f_hz,
+            "<tr><td>{}</td><td>{}</td><td>{:.4}</td><td>{:.4}</td><td>{}</td><td>{:.3e}</td><td>{:.3e}</td><td>{:.2}</td><td>{:.4}</td><td>{:.2}</td><td>{:.6}</td><td>{}</td></tr>",
+            c.name, x.n_freqs, x.eta_claimed_hz, x.eta_certified_hz, x.family, x.iqc_margin_claimed, x.iqc_margin, x.iqc_worst_f_hz, x.perf_margin, x.perf_worst_f_hz,
             x.frozen.as_ref().map(|f| f.worst_radius).unwrap_or(f64::NAN), x.ok
         ));
     }
     h.push_str("</table>");
+    h.push_str("<h3>Stability of every frozen θ: eigenvalues (emulator model) beside the Nyquist count (identified FRF only)</h3><ul>");
+    for c in &d.certs {
+        h.push_str(&format!(
+            "<li>{}: eigenvalues: worst spectral radius {:.6} ({}); {}</li>",
+            c.name,
+            c.cert
+                .frozen
+                .as_ref()
+                .map(|f| f.worst_radius)
+                .unwrap_or(f64::NAN),
+            if c.cert.frozen.as_ref().is_some_and(|f| f.stable) {
+                "stable"
+            } else {
+                "NOT stable"
+            },
+            super::mivida::nyquist_text(c)
+        ));
+    }
+    h.push_str("</ul>");
+    for c in &d.certs {
+        let x = &c.cert;
+        if x.family != "claimed" {
+            h.push_str(&format!(
+                "<p>{}: the claimed η = {:.4} Hz fails (2) on the exact plant (IQC margin {:.3e}); backed off to the certified η = {:.4} Hz (multiplier family \"{}\", certify.rs), interval [{:.2}, {:.2}] Hz.</p>",
+                c.name, x.eta_claimed_hz, x.iqc_margin_claimed, x.eta_certified_hz, x.family, x.rho_interval_hz[0], x.rho_interval_hz[1]
+            ));
+        }
+    }
     h.push_str(&format!(
         "<p>Wall time {:.1} s, peak memory {:.0} MB (getrusage). K's largest pole modulus {:.3} (K may be unstable alone: never run it open loop).</p>",
         d.wall_s,

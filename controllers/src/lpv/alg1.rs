@@ -70,6 +70,10 @@ pub struct Alg1Iteration {
     pub fine_perf_violation: f64,
     /// Spectral radius of the frozen loop at θ̄ (< 1: stabilising).
     pub radius_at_theta_bar: f64,
+    /// The data-only check at θ̄: closed-loop poles outside the unit circle
+    /// from the generalised Nyquist count on the FRF data ([`super::nyquist`]);
+    /// Err: the count was refused (and why).
+    pub nyquist_unstable: Result<i64, String>,
 }
 
 /// Algorithm 1's outcome.
@@ -246,6 +250,7 @@ pub fn algorithm1(
             sdp_size = (sdp.rows(), sdp.nnz());
             let mut q = vec![0.0; sdp.nvar()];
             q[Layout::T] = 1.0;
+            let wall0 = std::time::Instant::now();
             let sol = match sdp.solve(&q, icfg.solve) {
                 Ok(s) => s,
                 Err(e) => {
@@ -269,11 +274,12 @@ pub fn algorithm1(
             let ws = v.iter().fold(f64::NEG_INFINITY, |a, x| a.max(x.0));
             let wp = v.iter().fold(f64::NEG_INFINITY, |a, x| a.max(x.1));
             progress(&format!(
-                "iteration {it} round {r}: η = {:.4} Hz ({}, {} it, {:.1} s, {} freqs, res p/d {:.1e}/{:.1e}, gap {:.1e}, min cone eig {:.1e}, retries {}), fine-grid violation stab {ws:.2e} perf {wp:.2e}",
+                "iteration {it} round {r}: η = {:.4} Hz ({}, {} it, {:.1} s solve, {:.1} s wall with retries, {} freqs, res p/d {:.1e}/{:.1e}, gap {:.1e}, min cone eig {:.1e}, retries {}), fine-grid violation stab {ws:.2e} perf {wp:.2e}",
                 t.powf(-0.5),
                 sol.status,
                 sol.iterations,
                 sol.solve_s,
+                wall0.elapsed().as_secs_f64(),
                 g.len(),
                 sol.res_primal,
                 sol.res_dual,
@@ -286,7 +292,25 @@ pub fn algorithm1(
                 Some(p) => p.radius(&k.scaled_x(1.0 / data.p2_scale), notch, tb)?,
                 None => f64::NAN,
             };
-            last = Some((k, t, sol.status, ws, wp, r, radius));
+            let p_at = |f: f64| data.at(f).p2;
+            let nyq = super::nyquist::nyquist_count(
+                notch,
+                notch.rho_bar_hz,
+                &k,
+                &p_at,
+                &fine,
+                &super::nyquist::NyquistConfig::default(),
+            )
+            .map(|c| c.closed_loop_unstable)
+            .map_err(|e| e.to_string());
+            progress(&format!(
+                "iteration {it} round {r}: frozen θ̄: spectral radius {radius:.5} (emulator model), Nyquist count on the FRF data: {}",
+                match &nyq {
+                    Ok(z) => format!("{z} closed-loop poles outside the unit circle"),
+                    Err(e) => e.clone(),
+                }
+            ));
+            last = Some((k, t, sol.status, ws, wp, r, radius, nyq));
             // Re-solve with the violators while the fine check fails or the
             // iterate does not stabilise (a grid that is too coarse).
             if add.is_empty() || r == cfg.max_refinements {
@@ -295,16 +319,20 @@ pub fn algorithm1(
             g.extend(add);
             g = super::grid::tidy(g, lo, hi);
         }
-        let Some((k, t, status, ws, wp, r, radius)) = last else {
+        let Some((k, t, status, ws, wp, r, radius, nyquist_unstable)) = last else {
             stop_reason = format!("iteration {it}: the SDP failed (infeasible or numerical error)");
             if iterations.is_empty() {
                 return Err(LpvError::Solver(stop_reason));
             }
             break;
         };
-        if radius >= 1.0 {
-            stop_reason =
-                format!("iteration {it}: the iterate does not stabilise (radius {radius:.4} at θ̄)");
+        // Without a plant model the data-only count decides; with one, the
+        // eigenvalues do (a disagreement is logged above, beside each other).
+        let nyq_unstable = plant.is_none() && matches!(nyquist_unstable, Ok(z) if z != 0);
+        if radius >= 1.0 || nyq_unstable {
+            stop_reason = format!(
+                "iteration {it}: the iterate does not stabilise (radius {radius:.4} at θ̄, Nyquist {nyquist_unstable:?})"
+            );
             progress(&stop_reason);
             if iterations.is_empty() {
                 return Err(LpvError::Design(stop_reason));
@@ -321,6 +349,7 @@ pub fn algorithm1(
             fine_stab_violation: ws,
             fine_perf_violation: wp,
             radius_at_theta_bar: radius,
+            nyquist_unstable,
         });
         grid = g;
         kc = k;
@@ -339,6 +368,67 @@ pub fn algorithm1(
         grid_hz: grid,
         stop_reason,
         sdp_size,
+    })
+}
+
+/// Algorithm 1's rate-bounded series derived from the no-rate series
+/// instead of solved (design TOML `alg1_from_norate`).
+///
+/// Derivation. Both stability LMIs (the Schur form of T_pq*T_pq ⪯ U, with
+/// the multiplier (16) in input-side form, and ref. [17]'s) bound the same
+/// rank-m term after the linearisation (7) of ΦΦ* around Φ_c:
+///
+/// - rate-bounded: U = diag(tI, ζ⁻²I), B = √2·cβN̄Y[z⁻¹I, I], and
+///   [[U, B*], [B, L]] ⪰ 0 ⟺ L ⪰ BU⁻¹B* = 2|cβN̄|²(t⁻¹ + ζ²)·YY*
+///   (|z⁻¹| = 1 on the unit circle);
+/// - no-rate: B₀ = cβN̄Y, [[t₀I, B₀*], [B₀, L]] ⪰ 0 ⟺ L ⪰ |cβN̄|²t₀⁻¹·YY*,
+///
+/// with the same L = ΦΦ_c* + Φ_cΦ* − Φ_cΦ_c* (eq. 7) at every frequency.
+/// The performance LMI (eq. 15 with W) and (19) do not contain t. So the
+/// feasible sets in (X, Y) coincide when t₀⁻¹ = 2(t⁻¹ + ζ²), i.e.
+///
+///   η² = η₀²/2 − ζ²   (t = η⁻², t₀ = η₀⁻²),
+///
+/// a strictly increasing map: minimising t and minimising t₀ have the same
+/// minimisers K from the same K_c, on every grid. The compact rate LMI
+/// ([`super::lmis::stability_lmi`], `compact_rate`) is literally the no-rate
+/// LMI with σ = (t⁻¹ + ζ²)⁻¹ = 2t₀ and the gain √2cβ, a congruence of it, so
+/// the two interior-point runs solve the same problem. The series is
+/// derived iterate by iterate: iterate i of Algorithm 1 starts from K_c =
+/// iterate i − 1, which is the no-rate iterate i − 1, so the whole chain
+/// (grids, violators, frozen-θ̄ checks) is the no-rate one; only the stop
+/// rule is the no-rate series' (its relative η growth). Needs η₀² > 2ζ²
+/// (otherwise the rate-bounded SDP is infeasible: η² ≤ 0).
+pub fn rate_bounded_from_norate(norate: &Alg1Result, zeta_hz: f64) -> Result<Alg1Result, LpvError> {
+    let map = |eta0: f64| -> Result<f64, LpvError> {
+        let e2 = 0.5 * eta0 * eta0 - zeta_hz * zeta_hz;
+        if e2 > 0.0 {
+            Ok(e2.sqrt())
+        } else {
+            Err(LpvError::Design(format!(
+                "Algorithm 1 from the no-rate series: η₀ = {eta0} Hz ≤ √2·ζ = {} Hz, the rate-bounded SDP is infeasible",
+                std::f64::consts::SQRT_2 * zeta_hz
+            )))
+        }
+    };
+    let mut iterations = Vec::with_capacity(norate.iterations.len());
+    for it in &norate.iterations {
+        let mut i = it.clone();
+        i.eta_hz = map(it.eta_hz)?;
+        i.status = format!("{} (derived from the no-rate SDP)", it.status);
+        iterations.push(i);
+    }
+    Ok(Alg1Result {
+        k_scaled: norate.k_scaled.clone(),
+        k: norate.k.clone(),
+        eta_hz: map(norate.eta_hz)?,
+        iterations,
+        grid_hz: norate.grid_hz.clone(),
+        stop_reason: format!(
+            "derived from the no-rate series, η² = η₀²/2 − ζ² ({})",
+            norate.stop_reason
+        ),
+        sdp_size: norate.sdp_size,
     })
 }
 
@@ -442,4 +532,122 @@ mod tests {
             assert!(rel < 1e-5, "η direct {} vs {name} {e}: {rel:.2e}", eta[0]);
         }
     }
+
+    /// `rate_bounded_from_norate`: Algorithm 1 solved directly (compact and
+    /// 6m-row rate LMI) against the series derived from the no-rate one, from
+    /// the same K_c: K_c = 0 (the first iterate) and K_c = the no-rate first
+    /// iterate (a second iterate around K_c ≠ 0); η and K(e^{jω}) on the grid.
+    #[test]
+    fn rate_bounded_series_derived_from_norate_matches_direct() {
+        let ts = 1e-3;
+        let freqs: Vec<f64> = (1..480).map(|f| f as f64).collect();
+        let p2: Vec<CMat> = freqs.iter().map(|&f| plant(f, ts)).collect();
+        let data = DesignData::new(ts, freqs, p2.clone(), p2).unwrap();
+        let notch = Notch {
+            beta: 0.997,
+            rho_bar_hz: 60.0,
+            ts_s: ts,
+        };
+        let grid = GridConfig {
+            n_base: 24,
+            notch_span_hz: 1.0,
+            notch_step_hz: 0.5,
+            max_modes: 1,
+            mode_span_hz: 0.5,
+            mode_step_hz: 0.5,
+        };
+        let zeta_hz = 1.0;
+        // τ = η_ref² t scaled to the η each SDP will reach (as Algorithm 1
+        // does from its second iterate on): unscaled or badly scaled, the
+        // two "Solved" answers stop far apart (13 % at η ≈ 60 Hz with
+        // η_ref = 2 Hz, measured), a solver-accuracy effect, not a different
+        // problem.
+        let cfg = |channel: Channel, compact_rate: bool, eta_ref_hz: f64| Alg1Config {
+            order: 3,
+            channel,
+            w: 10f64.powf(-0.5),
+            g_min: 0.01,
+            max_iter: 1,
+            eps_rel: 0.01,
+            grid: grid.clone(),
+            fine_factor: 10,
+            max_refinements: 0,
+            add_per_refinement: 0,
+            violation_tol: 1e-3,
+            solve: SolveOptions {
+                chordal: false,
+                lifted: true,
+                eta_ref_hz,
+                compact_rate,
+                ..SolveOptions::default()
+            },
+        };
+        let run = |c: &Alg1Config, k0: Option<&Controller>| {
+            algorithm1(&data, &notch, c, None, k0, |_| {}).unwrap()
+        };
+        let first = run(&cfg(Channel::NoRate, false, 2.0), None);
+        // The η_ref of the second SDP: the η the first one reached (no-rate
+        // η₀ for the no-rate SDP, its rate-bounded image for the direct one).
+        let second = rate_bounded_from_norate(&first, zeta_hz).unwrap();
+        for (kc, ref0, ref1, eta_tol) in [
+            (None, 2.0, 2.0, ETA_TOL),
+            (Some(&first.k_scaled), first.eta_hz, second.eta_hz, ETA_TOL_KC),
+        ] {
+            let norate = run(&cfg(Channel::NoRate, false, ref0), kc);
+            let derived = rate_bounded_from_norate(&norate, zeta_hz).unwrap();
+            let pts = data.points(&derived.grid_hz);
+            for compact in [true, false] {
+                let direct = run(&cfg(Channel::RateBounded { zeta_hz }, compact, ref1), kc);
+                let rel = (direct.eta_hz - derived.eta_hz).abs() / direct.eta_hz;
+                let mut worst = 0.0f64;
+                for fp in &pts {
+                    let kd = direct.k_scaled.k_at(fp.omega).unwrap();
+                    let ke = derived.k_scaled.k_at(fp.omega).unwrap();
+                    worst = worst.max((&kd - &ke).norm() / ke.norm().max(1e-12));
+                }
+                eprintln!(
+                    "K_c {}, compact {compact}: η direct {} derived {} ({rel:.2e}), K(e^jω) {worst:.2e}",
+                    if kc.is_some() { "≠ 0" } else { "= 0" },
+                    direct.eta_hz,
+                    derived.eta_hz
+                );
+                assert!(rel < eta_tol, "compact {compact}: η {rel:.2e} apart");
+                assert!(worst < K_TOL, "compact {compact}: K {worst:.2e} apart");
+                // The derived K meets the exact rate-bounded stability LMI at
+                // the derived η on the design grid (the linearisation (7) is
+                // an inner approximation, so the exact condition holds where
+                // the linearised one does), as the directly solved K does.
+                let rc = cfg(Channel::RateBounded { zeta_hz }, compact, ref1);
+                for (name, r) in [("derived", &derived), ("direct", &direct)] {
+                    let v = violations(&notch, &pts, &r.k_scaled, &rc, r.eta_hz.powi(-2))
+                        .iter()
+                        .fold(f64::NEG_INFINITY, |a, x| a.max(x.0).max(x.1));
+                    assert!(v < 1e-5, "{name} K, compact {compact}: exact violation {v:.2e}");
+                }
+            }
+        }
+    }
+
+    /// η agreement. clarabel stops at tol_gap = 1e-8 on τ = η_ref²t, but its
+    /// residuals are relative to ‖x‖ (the coefficients, ≫ τ), and "Solved"
+    /// points of this problem differ from the optimum by ≈ 1e-5 relative in
+    /// η at n = 3 (measured: 1.8e-5 and 2.0e-5 between the direct and the
+    /// derived η, compact and 6m-row form; docs/mivida-design.md found
+    /// ≈ 5e-3 at n = 8 for the same reason): 1e-4.
+    const ETA_TOL: f64 = 1e-4;
+    /// The same around K_c ≠ 0, where the stand-in's η jumps to ≈ 90 Hz and
+    /// t ≈ 1e-4 is 10× off the η_ref scaling: measured 5.6e-3 (compact) and
+    /// 4.0e-4 (6m-row form) apart, on either side of the derived η, the
+    /// order-8 solver-accuracy effect of docs/mivida-design.md: 1e-2.
+    const ETA_TOL_KC: f64 = 1e-2;
+    /// K agreement. The optimal value is unique, the minimiser is not: the
+    /// optimal face is flat in most of the 18n coefficients (only the
+    /// active frequencies' constraints pin K), and two interior-point runs
+    /// stop at different points of it. Measured at n = 3, K_c = 0: 2.3e-2
+    /// relative in K(e^{jω}) between two runs of the *same* SDP up to a
+    /// congruence (the compact form), at η 1.8e-5 apart. So K is compared
+    /// loosely (0.11 measured around K_c ≠ 0: 0.25), and what matters is
+    /// checked exactly: the derived K meets the rate-bounded LMIs at the
+    /// derived η (above).
+    const K_TOL: f64 = 0.25;
 }

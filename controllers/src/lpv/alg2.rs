@@ -24,6 +24,9 @@ pub struct Alg2Config {
     pub channel: Channel,
     /// Relative bisection tolerance on η.
     pub rel_tol: f64,
+    /// Absolute bisection tolerance on η, Hz: the bisection also stops once
+    /// the bracket is narrower than this (0: only `rel_tol`).
+    pub tol_hz: f64,
     /// Upper bound tried for η, Hz.
     pub eta_max_hz: f64,
     /// Required margin s > min_margin (relative) for "feasible".
@@ -305,7 +308,7 @@ pub fn algorithm2(
             None => break,
         }
     }
-    while (hi - lo) > cfg.rel_tol * lo {
+    while (hi - lo) > cfg.rel_tol * lo && (hi - lo) > cfg.tol_hz {
         let mid = 0.5 * (lo + hi);
         match try_eta(mid, &mut steps) {
             Some(mu) => {

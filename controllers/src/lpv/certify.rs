@@ -1,8 +1,18 @@
 //! The certificate, independent of the optimiser: on a grid (ten times finer
 //! than the design grid, on the exact plant FRF), the IQC inequality (2) with
 //! the design's multiplier and the performance bound ‖W S P1‖ ≤ 1; the
-//! largest η ≤ the design's η for which (2) holds there (Π₁₁ = η²D shrinks
-//! with η, so the check is monotone and bisected); and closed-loop stability
+//! largest η ≤ the design's η for which (2) holds there, bisected on the
+//! certificate itself (independent of the optimiser's claim) over two
+//! one-parameter families of valid multipliers of (3) built from the design's
+//! (D, D̄, E, Ē) at its claimed η_c, each monotone in η:
+//!
+//! - "D fixed": Π₁₁ = diag(η²D, ζ²D̄), Π₂₂ = −diag(D, D̄) (Π₁₁ shrinks with η);
+//! - "D scaled": D(η) = (η_c/η)²D, i.e. Π₁₁ = diag(η_c²D, ζ²D̄),
+//!   Π₂₂ = −diag((η_c/η)²D, D̄) (Π₂₂ grows with 1/η). For Algorithm 1's
+//!   multiplier (16) this is (16) itself at η: T*T ≺ diag(η⁻²I, ζ⁻²I).
+//!
+//! Both are multipliers of (3) at η (D(η) ⪰ 0, E skew unchanged), so either
+//! one holding certifies η; the larger certified η is reported. And closed-loop stability
 //! of every frozen θ on the certified interval from eigenvalues of the
 //! plant's state-space model.
 
@@ -41,6 +51,11 @@ pub struct Certificate {
     pub iqc_worst_f_hz: f64,
     /// IQC margin at the claimed η (negative: the claim fails somewhere).
     pub iqc_margin_claimed: f64,
+    /// Which multiplier family certified `eta_certified_hz` ("claimed" when the
+    /// claim held as it stands, "D fixed" or "D scaled": module doc).
+    pub family: &'static str,
+    /// The multiplier of that family at the certified η (the one that meets (2)).
+    pub multiplier: Multiplier,
     /// Performance margin 1 − max σ̄(W S P1/p1_scale) (≥ 0: met).
     pub perf_margin: f64,
     /// Its frequency, Hz.
@@ -52,9 +67,29 @@ pub struct Certificate {
     pub ok: bool,
 }
 
-fn worst(ts: &[CMat], mult: &Multiplier, eta: f64) -> (f64, usize) {
+/// The multiplier of family `scaled` (module doc) at η.
+fn at_eta(mult: &Multiplier, eta: f64, scaled: bool) -> Multiplier {
     let mut mu = mult.clone();
+    if scaled && eta > 0.0 {
+        let r = mult.eta_hz / eta;
+        mu.d = &mult.d * (r * r);
+    }
     mu.eta_hz = eta;
+    mu
+}
+
+/// λmax(D, D̄) of a multiplier: the scale of its IQC values.
+fn d_scale(mult: &Multiplier) -> f64 {
+    let a = lambda_max(&mult.d.map(|v| super::C64::new(v, 0.0)));
+    let b = if mult.dbar.nrows() > 0 {
+        lambda_max(&mult.dbar.map(|v| super::C64::new(v, 0.0)))
+    } else {
+        0.0
+    };
+    a.max(b).max(1e-300)
+}
+
+fn worst(ts: &[CMat], mu: &Multiplier) -> (f64, usize) {
     let mut w = (f64::NEG_INFINITY, 0);
     for (i, t) in ts.iter().enumerate() {
         let v = mu.iqc_value(t);
@@ -63,6 +98,25 @@ fn worst(ts: &[CMat], mult: &Multiplier, eta: f64) -> (f64, usize) {
         }
     }
     w
+}
+
+/// The largest η in (0, claimed] for which family `scaled` meets (2) on
+/// every frequency (bisection to 1e-6 relative; 0: none found).
+fn bisect(ts: &[CMat], mult: &Multiplier, scaled: bool) -> f64 {
+    let claimed = mult.eta_hz;
+    let (mut lo, mut hi) = (0.0, claimed);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if worst(ts, &at_eta(mult, mid, scaled)).0 < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo < 1e-6 * claimed {
+            break;
+        }
+    }
+    lo
 }
 
 /// Certify K (physical units) with multiplier `mult` on `freqs_hz` with the
@@ -90,34 +144,23 @@ pub fn certify(
         .map(|(&f, p)| t_pq(notch, om(f), p, k, cfg.channel))
         .collect::<Option<Vec<_>>>()
         .ok_or_else(|| LpvError::Design("certificate: Φ singular on the fine grid".into()))?;
-    let dscale = {
-        let a = lambda_max(&mult.d.map(|v| super::C64::new(v, 0.0)));
-        let b = if mult.dbar.nrows() > 0 {
-            lambda_max(&mult.dbar.map(|v| super::C64::new(v, 0.0)))
-        } else {
-            0.0
-        };
-        a.max(b).max(1e-300)
-    };
     let claimed = mult.eta_hz;
-    let (vc, _) = worst(&ts, mult, claimed);
-    let (mut lo, mut hi) = (0.0, claimed);
-    if vc < 0.0 {
-        lo = claimed;
+    let (vc, _) = worst(&ts, mult);
+    let vc = vc / d_scale(mult);
+    let (lo, family) = if vc < 0.0 {
+        (claimed, "claimed")
     } else {
-        for _ in 0..50 {
-            let mid = 0.5 * (lo + hi);
-            if worst(&ts, mult, mid).0 < 0.0 {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-            if hi - lo < 1e-6 * claimed {
-                break;
-            }
+        let fixed = bisect(&ts, mult, false);
+        let scaled = bisect(&ts, mult, true);
+        if scaled > fixed {
+            (scaled, "D scaled")
+        } else {
+            (fixed, "D fixed")
         }
-    }
-    let (v, iw) = worst(&ts, mult, lo);
+    };
+    let mu = at_eta(mult, lo, family == "D scaled");
+    let (v, iw) = worst(&ts, &mu);
+    let v = v / d_scale(&mu);
     let rho = notch.rho_interval_hz(lo);
     let (mut perf, mut pf) = (f64::NEG_INFINITY, f64::NAN);
     if cfg.w > 0.0 {
@@ -148,7 +191,7 @@ pub fn certify(
     } else {
         f64::INFINITY
     };
-    let iqc_margin = -v / dscale;
+    let iqc_margin = -v;
     // The interval reported is the certified one (η_certified ≤ claimed).
     let ok = iqc_margin > 0.0
         && lo > 0.0
@@ -161,7 +204,9 @@ pub fn certify(
         rho_interval_hz: rho,
         iqc_margin,
         iqc_worst_f_hz: freqs_hz[iw],
-        iqc_margin_claimed: -vc / dscale,
+        iqc_margin_claimed: -vc,
+        family,
+        multiplier: mu,
         perf_margin,
         perf_worst_f_hz: pf,
         frozen,

@@ -18,6 +18,7 @@
 //! - [`alg2`]: Algorithm 2, the full multiplier of eq. (3) with K fixed;
 //! - [`closed_loop`]: frozen-θ closed-loop eigenvalues on a state-space plant;
 //! - [`certify`]: the optimiser-independent certificate on a fine grid;
+//! - [`nyquist`]: the data-only stabilisation check (generalised Nyquist count on FRF data);
 //! - [`grid`]: design-grid placement.
 //!
 //! Run time:
@@ -45,17 +46,21 @@ pub mod lft;
 pub mod lmis;
 pub mod mivida_lpv;
 pub mod notch;
+pub mod nyquist;
 pub mod poly;
 pub mod sdft;
 pub mod sdp;
 
-pub use alg1::{algorithm1, Alg1Config, Alg1Iteration, Alg1Result, RateModel};
+pub use alg1::{
+    algorithm1, rate_bounded_from_norate, Alg1Config, Alg1Iteration, Alg1Result, RateModel,
+};
 pub use alg2::{algorithm2, Alg2Config, Alg2Result, Multiplier};
 pub use certify::{certify, Certificate, CertifyConfig};
 pub use closed_loop::{DiscreteStateSpace, FrozenCheck};
 pub use data::{DesignData, FreqPoint};
 pub use lmis::Channel;
 pub use notch::Notch;
+pub use nyquist::{nyquist_count, nyquist_sweep, NyquistConfig, NyquistCount};
 pub use poly::Controller;
 
 /// Errors of the LPV design.

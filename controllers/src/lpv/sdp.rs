@@ -87,6 +87,12 @@ pub struct SolveOptions {
     /// Algorithm 1's rate-bounded stability LMI in its exact compact form
     /// (cone 4m instead of 6m real rows, [`super::lmis::stability_lmi`]).
     pub compact_rate: bool,
+    /// First attempt with the robust settings (100× clarabel's static KKT
+    /// regularisation, 1e-6, and 50 equilibration passes), the retry with
+    /// clarabel's defaults; false: the other way round. At order 40 every
+    /// first attempt with the defaults failed (NumericalError) and solved on
+    /// the robust retry (docs/mivida-design.md).
+    pub robust_first: bool,
 }
 
 /// clarabel's direct KKT solver (`direct_solve_method`).
@@ -123,6 +129,7 @@ impl Default for SolveOptions {
             tol_gap: 1e-8,
             eta_ref_hz: 0.0,
             compact_rate: false,
+            robust_first: false,
         }
     }
 }
@@ -330,14 +337,16 @@ impl Sdp {
     /// min qᵀx. Accepts `Solved` and `AlmostSolved`; every other status
     /// (infeasible, NumericalError, InsufficientProgress, MaxIterations) is an
     /// error: clarabel often reports an infeasible SDP as NumericalError.
-    /// A NumericalError or InsufficientProgress is retried once with 100×
-    /// clarabel's static KKT regularisation and 50 equilibration passes
-    /// (the order-40 no-rate design around K_c ≠ 0 failed at its first
-    /// interior-point step with the defaults).
+    /// A NumericalError or InsufficientProgress is retried once with the
+    /// other settings: 100× clarabel's static KKT regularisation and 50
+    /// equilibration passes when the first attempt used the defaults (the
+    /// order-40 no-rate design around K_c ≠ 0 failed at its first
+    /// interior-point step with them), the defaults when the first attempt
+    /// was the robust one (`SolveOptions::robust_first`).
     pub fn solve(&self, q: &[f64], opt: SolveOptions) -> Result<SdpSolution, LpvError> {
         let mut retries = 0;
         loop {
-            match self.solve_once(q, opt, retries > 0) {
+            match self.solve_once(q, opt, opt.robust_first == (retries == 0)) {
                 Ok(mut s) => {
                     s.retries = retries;
                     return Ok(s);
@@ -399,7 +408,7 @@ impl Sdp {
                     s.solution.iterations,
                     m,
                     n,
-                    if robust { ", retried with 100× regularisation" } else { "" }
+                    if robust { ", 100× static regularisation" } else { ", clarabel's default regularisation" }
                 )),
                 matches!(
                     other,
