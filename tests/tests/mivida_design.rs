@@ -71,6 +71,7 @@ fn small_design_from_exact_frf_is_certified() {
         w: cfg.w,
         p1_scale: data.p1_scale,
         frozen_count: 21,
+        scaled_family: false,
     };
     let mult = Multiplier::alg1(3, r.eta_hz, ch);
     let c = certify(&notch, &fine, &p2f, &p1f, &r.k, &mult, Some(&plant.ss), &cc).unwrap();

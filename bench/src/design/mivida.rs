@@ -124,6 +124,11 @@ pub struct MividaDesignConfig {
     /// this, Hz (0, the default: only `alg2_rel_tol`).
     #[serde(default)]
     pub alg2_tol_hz: f64,
+    /// The certificate also bisects the "D scaled" multiplier family
+    /// (`controllers::lpv::certify`), which can back a failing Algorithm-1
+    /// claim off to a certified η. Default false (the "D fixed" family only).
+    #[serde(default)]
+    pub cert_scaled_family: bool,
 }
 
 fn default_tol() -> f64 {
@@ -538,6 +543,7 @@ fn run_cert(
         w,
         p1_scale: data.p1_scale,
         frozen_count: cfg.frozen_count,
+        scaled_family: cfg.cert_scaled_family,
     };
     let cert = certify(notch, &g, &p2, &p1, k, mult, Some(&plant.ss), &cc)
         .map_err(|e| BenchError::Config(format!("certificate ({name}): {e}")))?;

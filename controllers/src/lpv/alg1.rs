@@ -591,7 +591,12 @@ mod tests {
         let second = rate_bounded_from_norate(&first, zeta_hz).unwrap();
         for (kc, ref0, ref1, eta_tol) in [
             (None, 2.0, 2.0, ETA_TOL),
-            (Some(&first.k_scaled), first.eta_hz, second.eta_hz, ETA_TOL_KC),
+            (
+                Some(&first.k_scaled),
+                first.eta_hz,
+                second.eta_hz,
+                ETA_TOL_KC,
+            ),
         ] {
             let norate = run(&cfg(Channel::NoRate, false, ref0), kc);
             let derived = rate_bounded_from_norate(&norate, zeta_hz).unwrap();
@@ -622,7 +627,10 @@ mod tests {
                     let v = violations(&notch, &pts, &r.k_scaled, &rc, r.eta_hz.powi(-2))
                         .iter()
                         .fold(f64::NEG_INFINITY, |a, x| a.max(x.0).max(x.1));
-                    assert!(v < 1e-5, "{name} K, compact {compact}: exact violation {v:.2e}");
+                    assert!(
+                        v < 1e-5,
+                        "{name} K, compact {compact}: exact violation {v:.2e}"
+                    );
                 }
             }
         }

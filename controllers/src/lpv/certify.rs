@@ -32,6 +32,9 @@ pub struct CertifyConfig {
     pub p1_scale: f64,
     /// Frozen θ values on the interval.
     pub frozen_count: usize,
+    /// Also bisect the "D scaled" family (module doc); false: "D fixed" only
+    /// (as before, so that designs/mivida.toml's certified intervals stay).
+    pub scaled_family: bool,
 }
 
 /// What the certificate found.
@@ -151,7 +154,11 @@ pub fn certify(
         (claimed, "claimed")
     } else {
         let fixed = bisect(&ts, mult, false);
-        let scaled = bisect(&ts, mult, true);
+        let scaled = if cfg.scaled_family {
+            bisect(&ts, mult, true)
+        } else {
+            0.0
+        };
         if scaled > fixed {
             (scaled, "D scaled")
         } else {

@@ -117,7 +117,7 @@ pub fn nyquist_count(
     let det_at = |f: f64| -> Result<super::C64, LpvError> {
         let l = loop_at(f)?;
         let d = (CMat::identity(m, m) + l).determinant();
-        if !(d.norm() >= cfg.min_abs_det) {
+        if d.norm().is_nan() || d.norm() < cfg.min_abs_det {
             return Err(LpvError::Design(format!(
                 "Nyquist count refused: |det(I + L)| = {:.2e} at {f} Hz (ρ = {rho_hz} Hz): the loop is marginal there",
                 d.norm()
@@ -127,7 +127,10 @@ pub fn nyquist_count(
     };
     let (f_lo, f_hi) = (grid_hz[0], grid_hz[grid_hz.len() - 1]);
     let edge_gain = [sigma_max(&loop_at(f_lo)?), sigma_max(&loop_at(f_hi)?)];
-    if edge_gain.iter().any(|&g| !(g <= cfg.edge_gain_max)) {
+    if edge_gain
+        .iter()
+        .any(|&g| g.is_nan() || g > cfg.edge_gain_max)
+    {
         return Err(LpvError::Design(format!(
             "Nyquist count refused: σ̄(L) = {:.3} / {:.3} at the band edges {f_lo} / {f_hi} Hz exceeds {} (the data do not close the contour)",
             edge_gain[0], edge_gain[1], cfg.edge_gain_max
