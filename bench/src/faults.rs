@@ -114,6 +114,12 @@ pub struct CaseResult {
     /// spans the alarm): the emulated devices fell silent although nothing
     /// failed. Reported, and not held against the fault-free baseline.
     pub alarms_in_emulator_stalls: u64,
+    /// Device watchdog trips while the controller's own host held it off (a
+    /// cycle that woke two or more periods late spans the trip): the commands
+    /// really stopped, so the device going safe is right, but no bus or node
+    /// failed. Reported, and not held against the fault-free baseline (the
+    /// mirror of `alarms_in_emulator_stalls`).
+    pub watchdog_trips_in_controller_stalls: u64,
     /// Cycles that overran their deadline.
     pub missed_cycles: u64,
     /// Frames the independent capture saw on the bus that are not in run.mcap
@@ -284,6 +290,7 @@ async fn run_case(
         alarm_events: 0,
         alarms_outside_fault: 0,
         alarms_in_emulator_stalls: 0,
+        watchdog_trips_in_controller_stalls: 0,
         missed_cycles: 0,
         frames_missing_from_record: None,
         capture: String::new(),
@@ -352,7 +359,7 @@ async fn run_case(
         }
         res.frames_missing_from_record = Some(missing);
     }
-    let period_ns = 1_000_000u64;
+    let period_ns = CYCLE_PERIOD_NS;
     let t_first = rec.first_fault_ns;
     let (own, outside): (Vec<u64>, Vec<u64>) = match (rec.first_fault_ns, rec.last_fault_ns) {
         (Some(a), Some(b)) => rec
@@ -370,6 +377,14 @@ async fn run_case(
     };
     res.alarms_in_emulator_stalls = rec.alarms.iter().filter(|&&a| in_stall(a)).count() as u64;
     let own_not_stalled = own.iter().filter(|&&a| !in_stall(a)).count() as u64;
+    let in_ctrl_stall = |t: u64| {
+        rec.controller_stalls
+            .iter()
+            .any(|&(start, end)| start <= t && t <= end)
+    };
+    res.watchdog_trips_in_controller_stalls =
+        rec.trip_times.iter().filter(|&&t| in_ctrl_stall(t)).count() as u64;
+    let trips_not_stalled = rec.watchdog_trips - res.watchdog_trips_in_controller_stalls;
     res.alarm_events = own.len() as u64;
     res.alarms_outside_fault = outside.len() as u64;
     let detect_t = match t_first {
@@ -390,11 +405,11 @@ async fn run_case(
         // Fault-free: no alarm, no watchdog trip, no E2E error. A sensor frame
         // past its receive window is counted (detected = true) but is not a
         // false alarm: on the wall-clock buses the host's own latency.
-        if own_not_stalled > 0 || rec.watchdog_trips > 0 || rec.e2e_errors > 0 {
+        if own_not_stalled > 0 || trips_not_stalled > 0 || rec.e2e_errors > 0 {
             why.push(format!(
                 "false detection in the fault-free run ({} alarms, {} watchdog trips, {} E2E errors{})",
                 own_not_stalled,
-                rec.watchdog_trips,
+                trips_not_stalled,
                 rec.e2e_errors,
                 if res.missed_cycles > 0 {
                     format!(
@@ -515,6 +530,9 @@ fn finish_listener(mut l: Listener) -> Option<BTreeMap<u32, u64>> {
 /// recovery of a node re-created after a `restart`, with margin, ns.
 pub const ALARM_SLACK_NS: u64 = 100_000_000;
 
+/// The campaign scenarios' cycle period, ns (1 kHz).
+const CYCLE_PERIOD_NS: u64 = 1_000_000;
+
 /// What the campaign reads back from one run's record.
 #[derive(Default, Debug)]
 struct RecordFacts {
@@ -531,6 +549,11 @@ struct RecordFacts {
     safe_cmd_after_alarm: bool,
     /// Stalls of the emulators' host: (held frame's arrival, taken), ns.
     emulator_stalls: Vec<(u64, u64)>,
+    /// Times of the counted watchdog trips, ns.
+    trip_times: Vec<u64>,
+    /// Stalls of the controller's host: a cycle that woke ≥ 2 periods late,
+    /// (its start − lateness, its start + lateness + 2 periods), ns.
+    controller_stalls: Vec<(u64, u64)>,
 }
 
 fn read_record(path: &Path) -> RecordFacts {
@@ -605,6 +628,11 @@ fn read_record(path: &Path) -> RecordFacts {
             }
         } else if topic == "/bench/cycle" {
             last_cycle_ns = last_cycle_ns.max(t);
+            let late_ns = v["wake_late_ns"].as_i64().unwrap_or(0).max(0) as u64;
+            if late_ns >= 2 * CYCLE_PERIOD_NS {
+                f.controller_stalls
+                    .push((t.saturating_sub(late_ns), t + late_ns + 2 * CYCLE_PERIOD_NS));
+            }
             if v["frames_lost"].as_u64().unwrap_or(0) > 0
                 || v["frames_late"].as_u64().unwrap_or(0) > 0
             {
@@ -616,6 +644,7 @@ fn read_record(path: &Path) -> RecordFacts {
     // of the run (commands stop; the device going safe is what it should do).
     trips.retain(|&t| last_cycle_ns == 0 || t <= last_cycle_ns);
     f.watchdog_trips = trips.len() as u64;
+    f.trip_times = trips.clone();
     f.recoveries = recov;
     f.watchdog_cleared = trips
         .iter()
