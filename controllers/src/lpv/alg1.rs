@@ -452,8 +452,8 @@ mod tests {
         mix.map(|v| C64::new(v, 0.0)) * d
     }
 
-    #[test]
-    fn lifted_and_direct_sdps_agree() {
+    /// The stand-in plant's exact FRF at 1 kHz, the 60 Hz notch and a small grid.
+    fn stand_in() -> (DesignData, Notch, GridConfig) {
         let ts = 1e-3;
         let freqs: Vec<f64> = (1..480).map(|f| f as f64).collect();
         let p2: Vec<CMat> = freqs.iter().map(|&f| plant(f, ts)).collect();
@@ -471,6 +471,12 @@ mod tests {
             mode_span_hz: 0.5,
             mode_step_hz: 0.5,
         };
+        (data, notch, grid)
+    }
+
+    #[test]
+    fn lifted_and_direct_sdps_agree() {
+        let (data, notch, grid) = stand_in();
         let (lo, hi) = data.range_hz();
         let pts = data.points(&design_grid(&grid, lo, hi, 60.0, &data.peaks_hz(1)));
         let order = 3;
@@ -539,23 +545,7 @@ mod tests {
     /// iterate (a second iterate around K_c ≠ 0); η and K(e^{jω}) on the grid.
     #[test]
     fn rate_bounded_series_derived_from_norate_matches_direct() {
-        let ts = 1e-3;
-        let freqs: Vec<f64> = (1..480).map(|f| f as f64).collect();
-        let p2: Vec<CMat> = freqs.iter().map(|&f| plant(f, ts)).collect();
-        let data = DesignData::new(ts, freqs, p2.clone(), p2).unwrap();
-        let notch = Notch {
-            beta: 0.997,
-            rho_bar_hz: 60.0,
-            ts_s: ts,
-        };
-        let grid = GridConfig {
-            n_base: 24,
-            notch_span_hz: 1.0,
-            notch_step_hz: 0.5,
-            max_modes: 1,
-            mode_span_hz: 0.5,
-            mode_step_hz: 0.5,
-        };
+        let (data, notch, grid) = stand_in();
         let zeta_hz = 1.0;
         // τ = η_ref² t scaled to the η each SDP will reach (as Algorithm 1
         // does from its second iterate on): unscaled or badly scaled, the
