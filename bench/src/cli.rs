@@ -112,6 +112,11 @@ enum Command {
         /// Leading periods discarded as transient.
         #[arg(long, default_value_t = 5)]
         transient: usize,
+        /// Samples per multisine period: the FRF's lines are 1 kHz / N apart
+        /// (1000: 1 Hz; 4000: 0.25 Hz, which resolves MIVIDA's lightly damped
+        /// suspension modes, half-power width ≈ 0.4 Hz at 6.4 Hz).
+        #[arg(long, default_value_t = 1000)]
+        period_samples: usize,
         /// Peak of the multisine on each actuator channel, in its unit (N).
         #[arg(long, default_value_t = 1.0)]
         amplitude: f64,
@@ -476,6 +481,7 @@ fn real_main() -> Result<i32> {
             out,
             periods,
             transient,
+            period_samples,
             amplitude,
             shaker_amplitude,
             shaker_max_hz,
@@ -499,6 +505,7 @@ fn real_main() -> Result<i32> {
             let mut opts = crate::identify::IdentifyOptions::new(&scenario, bus, out.clone());
             opts.periods = periods;
             opts.transient_periods = transient;
+            opts.period_samples = period_samples;
             opts.amplitude = amplitude;
             opts.shaker_amplitude = shaker_amplitude;
             opts.shaker_max_hz = shaker_max_hz;
