@@ -517,6 +517,30 @@ fn frf_subset(frf: &Frf, keep: &[usize]) -> Frf {
     }
 }
 
+/// The shaker amplifier's command frame clamps the force to its signal's
+/// range (SHAKER_CMD.ShakerForceCmd_N): a larger multisine peak would be
+/// clipped on the bus, and the clipping's distortion is periodic, so it
+/// biases P1 coherently (at 60 N: 14 % low at 2 Hz with γ² = 1) where the
+/// coherence check cannot see it. Refused before any experiment runs.
+fn check_shaker_peak(slot: &str, peak: f64) -> Result<(), BenchError> {
+    if slot != "shaker_force_n" {
+        return Ok(());
+    }
+    let spec = drivers::protocol::ShakerCmd::SPEC;
+    let Some(sig) = spec.signals.iter().find(|s| s.name == "ShakerForceCmd_N") else {
+        return Ok(());
+    };
+    let limit = sig.max.min(-sig.min);
+    if !(peak.is_finite() && peak <= limit) {
+        return Err(BenchError::Config(format!(
+            "--shaker-amplitude {peak}: beyond {}.{}'s range [{}, {}] {} (the encoder would clip the \
+             multisine and bias P1); use at most {limit}",
+            spec.name, sig.name, sig.min, sig.max, sig.unit
+        )));
+    }
+    Ok(())
+}
+
 /// The scenario's text with `[emulator.shaker] amplitude_n = 0`, when it has a shaker
 /// that is on; `None` otherwise.
 fn shaker_off(sc: &LoadedScenario) -> Result<Option<String>, BenchError> {
@@ -745,6 +769,7 @@ pub async fn identify(opts: IdentifyOptions) -> Result<IdentifyReport, BenchErro
         }
     }
     if let Some(sh) = shaker {
+        check_shaker_peak(sh, opts.shaker_amplitude)?;
         plan.push((
             "P1".into(),
             vec![sh],

@@ -300,6 +300,85 @@ fn identify_over_the_simulated_bus_writes_every_output_and_scipy_agrees() {
 }
 
 #[test]
+fn period_samples_sets_the_line_spacing_and_the_servo_still_identifies() {
+    // 2000 samples per period at 1 kHz: lines 0.5 Hz apart, 0.5 … 499.5 Hz.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().to_string_lossy().to_string();
+    let o = common::bench(&[
+        "identify",
+        "fin-servo",
+        "--sim-time",
+        "--quiet",
+        "--inputs",
+        "fin_angle_cmd_rad",
+        "--outputs",
+        "fin_angle_rad",
+        "--periods",
+        "3",
+        "--transient",
+        "1",
+        "--period-samples",
+        "2000",
+        "--amplitude",
+        "0.02",
+        "--out",
+        &out,
+    ]);
+    assert!(o.status.success(), "{}", common::text(&o));
+    let frf = calibration::frf_file::load(&dir.path().join("frf.json")).expect("frf.json loads");
+    let f = &frf.frequencies_hz;
+    assert_eq!(f.len(), 999, "lines 1..999 of a 2000-sample period");
+    assert!(
+        (f[0] - 0.5).abs() < 1e-12 && (f[998] - 499.5).abs() < 1e-9,
+        "{} … {}",
+        f[0],
+        f[998]
+    );
+    // The servo passes 1 Hz (line 1) with unit gain, as on the 1 Hz grid.
+    let p1hz = frf.at(1, 0, 0);
+    assert!(
+        (p1hz.norm() - 1.0).abs() < 0.01,
+        "|P(1 Hz)| = {}",
+        p1hz.norm()
+    );
+    let s = common::summary(dir.path());
+    assert_eq!(s["period_samples"], 2000);
+    assert_eq!(s["metrics"]["experiment_s"]["value"], 8.0);
+}
+
+#[test]
+fn shaker_peak_beyond_its_frame_range_refused_before_any_experiment() {
+    // SHAKER_CMD.ShakerForceCmd_N spans ±32.767 N: 40 N would be clipped on the
+    // bus, biasing P1 with full coherence. Refused up front, nothing written.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("id");
+    let o = common::bench(&[
+        "identify",
+        "mivida",
+        "--sim-time",
+        "--quiet",
+        "--periods",
+        "2",
+        "--shaker-amplitude",
+        "40",
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    let t = common::text(&o);
+    assert_eq!(o.status.code(), Some(2), "a usage error: {t}");
+    assert!(
+        t.contains("--shaker-amplitude 40")
+            && t.contains("ShakerForceCmd_N")
+            && t.contains("32.767"),
+        "names the flag, the signal and its range: {t}"
+    );
+    assert!(
+        !out.join("frf.json").exists() && !out.join("experiments").exists(),
+        "nothing ran"
+    );
+}
+
+#[test]
 fn truncated_mismatched_and_non_finite_frf_files_refused() {
     let dir = tempfile::tempdir().expect("tempdir");
     let o = identify_fin_servo(dir.path());
