@@ -560,7 +560,7 @@ fn run_cert(
         k,
         &p_at,
         &ng,
-        &lpv::NyquistConfig::default(),
+        &data.nyquist_config(),
     )
     .map_err(|e| e.to_string());
     Ok(Certified {
@@ -828,7 +828,8 @@ pub fn run(
             "nyquist_stable": c.nyquist.as_ref().ok().map(|v| v.iter().all(|n| n.stable())),
             "nyquist_counts": c.nyquist.as_ref().ok().map(|v| v.iter().map(|n| json!({
                 "rho_hz": n.rho_hz, "winding": n.winding, "open_loop_unstable": n.open_loop_unstable,
-                "closed_loop_unstable": n.closed_loop_unstable, "n_evaluated": n.n_evaluated})).collect::<Vec<_>>()),
+                "closed_loop_unstable": n.closed_loop_unstable, "n_evaluated": n.n_evaluated,
+                "edge_gain": n.edge_gain, "edge_held": n.edge_held})).collect::<Vec<_>>()),
             "nyquist_refused": c.nyquist.as_ref().err(),
             "ok": c.cert.ok,
         })).collect::<Vec<_>>(),

@@ -299,7 +299,7 @@ pub fn algorithm1(
                 &k,
                 &p_at,
                 &fine,
-                &super::nyquist::NyquistConfig::default(),
+                &data.nyquist_config(),
             )
             .map(|c| c.closed_loop_unstable)
             .map_err(|e| e.to_string());

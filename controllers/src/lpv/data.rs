@@ -143,6 +143,26 @@ impl DesignData {
         }
     }
 
+    /// The line spacing at the data's two ends, Hz (the wider of the two):
+    /// how far the data may be held past its edge lines to close a Nyquist
+    /// contour ([`super::NyquistConfig::edge_hold_hz`]).
+    pub fn edge_spacing_hz(&self) -> f64 {
+        let f = &self.freqs_hz;
+        match f.len() {
+            0 | 1 => 0.0,
+            n => (f[1] - f[0]).max(f[n - 1] - f[n - 2]),
+        }
+    }
+
+    /// The Nyquist count's settings for these data: the ends closed with the
+    /// edge lines held ([`super::nyquist`]).
+    pub fn nyquist_config(&self) -> super::NyquistConfig {
+        super::NyquistConfig {
+            edge_hold_hz: self.edge_spacing_hz(),
+            ..super::NyquistConfig::default()
+        }
+    }
+
     /// [`Self::at`] on a list of frequencies.
     pub fn points(&self, freqs_hz: &[f64]) -> Vec<FreqPoint> {
         freqs_hz.iter().map(|&f| self.at(f)).collect()

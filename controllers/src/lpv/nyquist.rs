@@ -26,6 +26,18 @@
 //! f(1), f(−1) > 0, and the unobserved ends contribute the principal phase
 //! to the positive real axis.
 //!
+//! Closing the ends with the data (`edge_hold_hz`): an identification grid
+//! usually ends one line short of DC and of Nyquist (lines 1 … N/2 − 1), and a
+//! high-order K can keep σ̄(L) > 1/2 up to Nyquist (the order-40 MIVIDA
+//! design: 1.9 at 499.75 Hz), which the assumption above refuses. When the
+//! unobserved end is no wider than `edge_hold_hz` (set it to the data's line
+//! spacing: the trust already put in interpolating between lines), the walk
+//! continues to ω = 0 / π with the edge line held (`p_at` clamps to the data
+//! range), K and N exact; there f is real for a real system, so the held
+//! value must lie within `max_phase_step_rad` of the real axis (refused
+//! otherwise) and its deviation is taken off: the phase change is then
+//! measured between two points on the real axis, either side of 0.
+//!
 //! Grid resolution: a winding missed between two grid points is exactly the
 //! failure the issue describes (a grid LMI met, the loop unstable). Between
 //! neighbours whose phase of f differs by more than `max_phase_step_rad`
@@ -46,6 +58,10 @@ pub struct NyquistConfig {
     pub edge_gain_max: f64,
     /// Smallest |det(I + L)| accepted on the contour.
     pub min_abs_det: f64,
+    /// An unobserved end band (0 … f_lo, f_hi … 1/(2Ts)) at most this wide,
+    /// Hz, is closed with the edge line held instead of assumed small
+    /// (module doc); 0: never (the σ̄(L) ≤ `edge_gain_max` assumption).
+    pub edge_hold_hz: f64,
 }
 
 impl Default for NyquistConfig {
@@ -55,6 +71,7 @@ impl Default for NyquistConfig {
             max_depth: 24,
             edge_gain_max: 0.45,
             min_abs_det: 1e-9,
+            edge_hold_hz: 0.0,
         }
     }
 }
@@ -74,6 +91,9 @@ pub struct NyquistCount {
     pub n_evaluated: usize,
     /// σ̄(L) at the two band edges.
     pub edge_gain: [f64; 2],
+    /// Whether each end (DC, Nyquist) was closed with the edge line held
+    /// (`edge_hold_hz`) rather than by the small-loop assumption.
+    pub edge_held: [bool; 2],
 }
 
 impl NyquistCount {
@@ -126,22 +146,51 @@ pub fn nyquist_count(
         Ok(d)
     };
     let (f_lo, f_hi) = (grid_hz[0], grid_hz[grid_hz.len() - 1]);
+    let f_nyq = 0.5 / notch.ts_s;
+    let edge_held = [
+        f_lo > 0.0 && f_lo <= cfg.edge_hold_hz,
+        f_hi < f_nyq && f_nyq - f_hi <= cfg.edge_hold_hz,
+    ];
     let edge_gain = [sigma_max(&loop_at(f_lo)?), sigma_max(&loop_at(f_hi)?)];
     if edge_gain
         .iter()
-        .any(|&g| g.is_nan() || g > cfg.edge_gain_max)
+        .zip(edge_held)
+        .any(|(&g, held)| !held && (g.is_nan() || g > cfg.edge_gain_max))
     {
         return Err(LpvError::Design(format!(
             "Nyquist count refused: σ̄(L) = {:.3} / {:.3} at the band edges {f_lo} / {f_hi} Hz exceeds {} (the data do not close the contour)",
             edge_gain[0], edge_gain[1], cfg.edge_gain_max
         )));
     }
+    // A held end: f there must be (nearly) real; its angle off the real axis.
+    let off_axis = |d: super::C64, f: f64| -> Result<f64, LpvError> {
+        let dev = if d.re >= 0.0 { d.arg() } else { (-d).arg() };
+        if dev.abs() > cfg.max_phase_step_rad {
+            return Err(LpvError::Design(format!(
+                "Nyquist count refused: det(I + L) with the edge line held is {dev:.3} rad off the real axis at {f} Hz (ρ = {rho_hz} Hz): the gap to the data is too wide"
+            )));
+        }
+        Ok(dev)
+    };
+    let mut walk: Vec<f64> = Vec::with_capacity(grid_hz.len() + 2);
+    if edge_held[0] {
+        walk.push(0.0);
+    }
+    walk.extend_from_slice(grid_hz);
+    if edge_held[1] {
+        walk.push(f_nyq);
+    }
     let mut n_eval = 0usize;
-    // Phase: from ω = 0 (f(1) > 0, phase 0) to f_lo: the principal phase.
-    let mut d_prev = det_at(f_lo)?;
+    // Phase: from ω = 0 (f(1) > 0, phase 0) to f_lo: the principal phase;
+    // or from the held f(1) on the real axis.
+    let mut d_prev = det_at(walk[0])?;
     n_eval += 1;
-    let mut phase = d_prev.arg();
-    for w in grid_hz.windows(2) {
+    let mut phase = if edge_held[0] {
+        off_axis(d_prev, 0.0)?
+    } else {
+        d_prev.arg()
+    };
+    for w in walk.windows(2) {
         // Walk [w0, w1], bisecting where the phase step is too large.
         let mut stack = vec![(w[1], 0usize)];
         let mut f_prev = w[0];
@@ -168,8 +217,13 @@ pub fn nyquist_count(
             stack.pop();
         }
     }
-    // From f_hi to ω = π (f(−1) > 0): back to the positive real axis.
-    phase -= d_prev.arg();
+    // From f_hi to ω = π (f(−1) > 0): back to the positive real axis; or
+    // the held f(−1)'s small angle off the real axis taken off.
+    phase -= if edge_held[1] {
+        off_axis(d_prev, f_nyq)?
+    } else {
+        d_prev.arg()
+    };
     let half_turns = phase / std::f64::consts::PI;
     let winding = half_turns.round() as i64;
     if (half_turns - winding as f64).abs() > 1e-6 {
@@ -185,6 +239,7 @@ pub fn nyquist_count(
         closed_loop_unstable: open_loop_unstable as i64 - winding,
         n_evaluated: n_eval,
         edge_gain,
+        edge_held,
     })
 }
 
@@ -296,6 +351,51 @@ mod tests {
             }
         }
         assert!(seen_unstable && seen_stable, "both verdicts exercised");
+    }
+
+    #[test]
+    fn held_edges_count_the_loops_the_small_loop_assumption_refuses() {
+        let ts = 1e-3;
+        let ss = plant();
+        let notch = Notch {
+            beta: 0.997,
+            rho_bar_hz: 60.0,
+            ts_s: ts,
+        };
+        // The data's lines 1 … 499 Hz; p_at holds the edge lines outside
+        // them, as DesignData::at does.
+        let grid: Vec<f64> = (1..500).map(|f| f as f64).collect();
+        let p_at = |f: f64| frf(&ss, f.clamp(1.0, 499.0), ts);
+        let held = NyquistConfig {
+            edge_hold_hz: 1.0,
+            ..NyquistConfig::default()
+        };
+        let (mut counted_only_held, mut checked) = (0, 0);
+        for (order, pole) in [(1usize, 0.0), (1, 1.05)] {
+            for g in [1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3] {
+                let mut k = Controller::zero(2, order);
+                k.x[0] = DMatrix::identity(2, 2) * g;
+                k.y[1] = DMatrix::identity(2, 2) * (-pole);
+                for rho in [45.0, 60.0, 75.0] {
+                    let z_eig = eig_unstable(&ss, &k, &notch, rho);
+                    let assumed =
+                        nyquist_count(&notch, rho, &k, &p_at, &grid, &NyquistConfig::default());
+                    if let Ok(n) = nyquist_count(&notch, rho, &k, &p_at, &grid, &held) {
+                        assert_eq!(
+                            n.closed_loop_unstable, z_eig,
+                            "g {g}, pole {pole}, ρ {rho}: held-edge Nyquist {n:?}, eigenvalues {z_eig}"
+                        );
+                        assert_eq!(n.edge_held, [true, true]);
+                        checked += 1;
+                        counted_only_held += usize::from(assumed.is_err());
+                    }
+                }
+            }
+        }
+        assert!(
+            counted_only_held >= 3 && checked >= 24,
+            "held edges counted {checked} loops, {counted_only_held} of them refused by the assumption"
+        );
     }
 
     #[test]
