@@ -550,7 +550,11 @@ fn run_cert(
     // The identified FRF (physical units) on the certificate grid inside the
     // data band, frozen θ as the eigenvalue sweep's.
     let (lo, hi) = data.range_hz();
-    let ng: Vec<f64> = g.iter().copied().filter(|&f| f >= lo && f <= hi).collect();
+    // … from the data's own edge lines, so that the ends left to close are
+    // no wider than a line spacing (NyquistConfig::edge_hold_hz).
+    let mut ng: Vec<f64> = vec![lo];
+    ng.extend(g.iter().copied().filter(|&f| f > lo && f < hi));
+    ng.push(hi);
     let scale = Complex::new(data.p2_scale, 0.0);
     let p_at = |f: f64| data.at(f).p2 * scale;
     let nyquist = lpv::nyquist_sweep(
