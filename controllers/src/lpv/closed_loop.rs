@@ -96,11 +96,7 @@ impl DiscreteStateSpace {
 
     /// Spectral radius of the frozen closed loop.
     pub fn radius(&self, k: &Controller, notch: &Notch, theta: f64) -> Result<f64, LpvError> {
-        let acl = self.closed_loop(k, notch, theta)?;
-        Ok(acl
-            .complex_eigenvalues()
-            .iter()
-            .fold(0.0f64, |a, l| a.max(l.norm())))
+        super::eig::spectral_radius(&self.closed_loop(k, notch, theta)?)
     }
 
     /// Frozen θ = θ(ρ) for `count` values of ρ evenly spaced on [lo, hi] Hz.

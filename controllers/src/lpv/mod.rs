@@ -17,6 +17,7 @@
 //! - [`alg1`]: Algorithm 1 (and the no-rate baseline of ref. [17]);
 //! - [`alg2`]: Algorithm 2, the full multiplier of eq. (3) with K fixed;
 //! - [`closed_loop`]: frozen-θ closed-loop eigenvalues on a state-space plant;
+//! - [`eig`]: eigenvalues that always return (nalgebra 0.33's QR can loop for ever);
 //! - [`certify`]: the optimiser-independent certificate on a fine grid;
 //! - [`nyquist`]: the data-only stabilisation check (generalised Nyquist count on FRF data);
 //! - [`grid`]: design-grid placement.
@@ -40,6 +41,7 @@ pub mod certify;
 pub mod closed_loop;
 pub mod controller_file;
 pub mod data;
+pub mod eig;
 pub mod grid;
 pub mod law;
 pub mod lft;

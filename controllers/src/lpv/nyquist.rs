@@ -51,7 +51,11 @@ pub struct NyquistConfig {
 impl Default for NyquistConfig {
     fn default() -> Self {
         NyquistConfig {
-            max_phase_step_rad: std::f64::consts::FRAC_PI_4,
+            // π/4 missed a whole turn between two samples on the emulator's
+            // model (tests/tests/mivida_nyquist.rs: K = 0.01/(1 − 1.02z⁻¹)·I,
+            // ρ = 80 Hz, on the exact FRF as on 0.25 Hz lines): a step's
+            // principal value cannot tell s from s ± 2π.
+            max_phase_step_rad: 0.1,
             max_depth: 24,
             edge_gain_max: 0.45,
             min_abs_det: 1e-9,
@@ -177,7 +181,13 @@ pub fn nyquist_count(
             "Nyquist count: phase change {phase} rad is not a multiple of π"
         )));
     }
-    let open_loop_unstable = k.pole_moduli().iter().filter(|&&r| r >= 1.0).count();
+    let poles = k.pole_moduli();
+    if poles.iter().any(|r| !r.is_finite()) {
+        return Err(LpvError::Design(
+            "Nyquist count refused: K's poles could not be computed".into(),
+        ));
+    }
+    let open_loop_unstable = poles.iter().filter(|&&r| r >= 1.0).count();
     Ok(NyquistCount {
         rho_hz,
         winding,
@@ -249,9 +259,8 @@ mod tests {
     }
 
     fn eig_unstable(ss: &DiscreteStateSpace, k: &Controller, notch: &Notch, rho: f64) -> i64 {
-        ss.closed_loop(k, notch, notch.theta(rho))
+        crate::lpv::eig::eigenvalues(&ss.closed_loop(k, notch, notch.theta(rho)).unwrap())
             .unwrap()
-            .complex_eigenvalues()
             .iter()
             .filter(|l| l.norm() >= 1.0)
             .count() as i64

@@ -73,7 +73,8 @@ impl Controller {
     }
 
     /// The poles of K (roots of det(zⁿ Y(z))): eigenvalues of the block
-    /// companion matrix of Y. The largest modulus tells whether K is stable.
+    /// companion matrix of Y. The largest modulus tells whether K is stable
+    /// (+∞ where the eigenvalue iteration did not converge).
     pub fn pole_moduli(&self) -> Vec<f64> {
         let (m, n) = (self.size(), self.order());
         if n == 0 {
@@ -94,10 +95,12 @@ impl Controller {
                 }
             }
         }
-        comp.complex_eigenvalues()
-            .iter()
-            .map(|l| l.norm())
-            .collect()
+        // [`super::eig`]: nalgebra's own QR loops for ever on a zero Y
+        // (static K of size ≥ 3). Not converged: +∞, the unstable reading.
+        match super::eig::eigenvalues(&comp) {
+            Ok(l) => l.iter().map(|l| l.norm()).collect(),
+            Err(_) => vec![f64::INFINITY; m * n],
+        }
     }
 }
 
