@@ -34,7 +34,7 @@
 //! spacing: the trust already put in interpolating between lines), the walk
 //! continues to ω = 0 / π with the edge line held (`p_at` clamps to the data
 //! range), K and N exact; there f is real for a real system, so the held
-//! value must lie within `max_phase_step_rad` of the real axis (refused
+//! value must lie within `edge_off_axis_max_rad` of the real axis (refused
 //! otherwise) and its deviation is taken off: the phase change is then
 //! measured between two points on the real axis, either side of 0.
 //!
@@ -58,6 +58,10 @@ pub struct NyquistConfig {
     pub edge_gain_max: f64,
     /// Smallest |det(I + L)| accepted on the contour.
     pub min_abs_det: f64,
+    /// Largest angle off the real axis accepted for det(I + L) at ω = 0 / π
+    /// with the edge line held (`edge_hold_hz`), rad (< π/2: the nearest
+    /// real direction is then unambiguous).
+    pub edge_off_axis_max_rad: f64,
     /// An unobserved end band (0 … f_lo, f_hi … 1/(2Ts)) at most this wide,
     /// Hz, is closed with the edge line held instead of assumed small
     /// (module doc); 0: never (the σ̄(L) ≤ `edge_gain_max` assumption).
@@ -67,10 +71,15 @@ pub struct NyquistConfig {
 impl Default for NyquistConfig {
     fn default() -> Self {
         NyquistConfig {
-            max_phase_step_rad: std::f64::consts::FRAC_PI_4,
+            // π/4 missed a whole turn between two samples on the emulator's
+            // model (tests/tests/mivida_nyquist.rs: K = 0.01/(1 − 1.02z⁻¹)·I,
+            // ρ = 80 Hz, on the exact FRF as on 0.25 Hz lines): a step's
+            // principal value cannot tell s from s ± 2π.
+            max_phase_step_rad: 0.1,
             max_depth: 24,
             edge_gain_max: 0.45,
             min_abs_det: 1e-9,
+            edge_off_axis_max_rad: std::f64::consts::FRAC_PI_4,
             edge_hold_hz: 0.0,
         }
     }
@@ -165,7 +174,7 @@ pub fn nyquist_count(
     // A held end: f there must be (nearly) real; its angle off the real axis.
     let off_axis = |d: super::C64, f: f64| -> Result<f64, LpvError> {
         let dev = if d.re >= 0.0 { d.arg() } else { (-d).arg() };
-        if dev.abs() > cfg.max_phase_step_rad {
+        if dev.abs() > cfg.edge_off_axis_max_rad {
             return Err(LpvError::Design(format!(
                 "Nyquist count refused: det(I + L) with the edge line held is {dev:.3} rad off the real axis at {f} Hz (ρ = {rho_hz} Hz): the gap to the data is too wide"
             )));
@@ -231,7 +240,13 @@ pub fn nyquist_count(
             "Nyquist count: phase change {phase} rad is not a multiple of π"
         )));
     }
-    let open_loop_unstable = k.pole_moduli().iter().filter(|&&r| r >= 1.0).count();
+    let poles = k.pole_moduli();
+    if poles.iter().any(|r| !r.is_finite()) {
+        return Err(LpvError::Design(
+            "Nyquist count refused: K's poles could not be computed".into(),
+        ));
+    }
+    let open_loop_unstable = poles.iter().filter(|&&r| r >= 1.0).count();
     Ok(NyquistCount {
         rho_hz,
         winding,
@@ -304,9 +319,8 @@ mod tests {
     }
 
     fn eig_unstable(ss: &DiscreteStateSpace, k: &Controller, notch: &Notch, rho: f64) -> i64 {
-        ss.closed_loop(k, notch, notch.theta(rho))
+        crate::lpv::eig::eigenvalues(&ss.closed_loop(k, notch, notch.theta(rho)).unwrap())
             .unwrap()
-            .complex_eigenvalues()
             .iter()
             .filter(|l| l.norm() >= 1.0)
             .count() as i64
