@@ -4,7 +4,13 @@
 //! `cargo run --release -p bench --example lpv_alg1_once -- FRF.json ORDER N_BASE OUT.json [lifted|direct] [qdldl|faer]`
 //! (defaults: lifted, qdldl). Environment: `LPV_TOL` (clarabel tol_feas and
 //! tol_gap, default 1e-8), `LPV_ETA_REF_HZ` (the τ = η_ref² t scaling, default 0:
-//! unscaled), `LPV_COMPACT=1` (the compact rate-bounded LMI).
+//! unscaled), `LPV_COMPACT=1` (the compact rate-bounded LMI), `LPV_TRUST_R`
+//! (`SolveOptions::trust_radius`, default 0: none), `LPV_KTRATIO` (clarabel's
+//! tol_ktratio, default 1e-6), `LPV_MAX_ITER` (default 200), `LPV_VAR_SCALE`
+//! (`SolveOptions::var_scale`, default 0: none), `LPV_TOL_FEAS` (tol_feas alone,
+//! default `LPV_TOL`).
+
+#![recursion_limit = "256"]
 
 use bench::design::mivida::load_data;
 use controllers::lpv::alg1::build_sdp;
@@ -38,8 +44,13 @@ fn main() -> anyhow::Result<()> {
         }
     };
     let tol = env_f("LPV_TOL", 1e-8)?;
+    let tol_feas = env_f("LPV_TOL_FEAS", tol)?;
     let eta_ref_hz = env_f("LPV_ETA_REF_HZ", 0.0)?;
     let compact_rate = std::env::var("LPV_COMPACT").is_ok_and(|v| v == "1");
+    let trust_radius = env_f("LPV_TRUST_R", 0.0)?;
+    let var_scale = env_f("LPV_VAR_SCALE", 0.0)?;
+    let tol_ktratio = env_f("LPV_KTRATIO", 1e-6)?;
+    let max_iter = env_f("LPV_MAX_ITER", 200.0)? as u32;
     let order: usize = a[2].parse()?;
     let n_base: usize = a[3].parse()?;
     let (data, _) = load_data(std::path::Path::new(&a[1]), true)?;
@@ -74,10 +85,14 @@ fn main() -> anyhow::Result<()> {
             chordal: false,
             lifted,
             kkt,
-            tol_feas: tol,
+            tol_feas,
             tol_gap: tol,
             eta_ref_hz,
             compact_rate,
+            trust_radius,
+            var_scale,
+            tol_ktratio,
+            max_iter,
             ..SolveOptions::default()
         },
     };
@@ -98,6 +113,11 @@ fn main() -> anyhow::Result<()> {
     );
     let eta = t.powf(-0.5);
     let chk = sdp.check(&sol.x);
+    let dual = sdp.dual_check(&q, &sol.z);
+    let max_abs = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    let coeff_max_abs = max_abs(&sol.x[1..l.len()]);
+    let local_max_abs = max_abs(&sol.x[l.len()..]);
+    let norm_x = sol.x.iter().map(|v| v * v).sum::<f64>().sqrt();
     let cm = |m: &controllers::lpv::CMat| -> Vec<Vec<[f64; 2]>> {
         (0..m.nrows())
             .map(|i| {
@@ -114,7 +134,9 @@ fn main() -> anyhow::Result<()> {
         "p1": pts.iter().map(|p| cm(&p.p1)).collect::<Vec<_>>(),
         "rust": {"eta_hz": eta, "t": t, "status": sol.status, "iterations": sol.iterations,
                   "res_primal": sol.res_primal, "res_dual": sol.res_dual, "gap_abs": sol.gap_abs, "gap_rel": sol.gap_rel,
-                  "min_cone_eig": chk.min_psd_eig, "max_eq_residual": chk.max_eq_residual, "tol": tol, "eta_ref_hz": eta_ref_hz, "compact_rate": compact_rate,
+                  "min_cone_eig": chk.min_psd_eig, "max_eq_residual": chk.max_eq_residual, "tol": tol, "tol_feas": tol_feas, "eta_ref_hz": eta_ref_hz, "compact_rate": compact_rate,
+                  "trust_radius": trust_radius, "var_scale": var_scale, "tol_ktratio": tol_ktratio, "coeff_max_abs": coeff_max_abs, "local_max_abs": local_max_abs, "norm_x": norm_x,
+                  "primal_obj": sol.x[Layout::T], "dual_obj": dual.dual_obj, "dual_max_abs_residual": dual.max_abs_residual, "dual_residual_norm": dual.residual_norm, "norm_z": dual.norm_z, "dual_min_cone_eig": dual.min_cone_eig,
                   "build_s": build_s, "solve_s": sol.solve_s, "total_s": total_s, "rows": sdp.rows(), "nnz": sdp.nnz(),
                   "variables": sdp.nvar(), "lifted": lifted, "kkt": kkt.name()},
     });

@@ -129,10 +129,26 @@ pub struct MividaDesignConfig {
     /// claim off to a certified η. Default false (the "D fixed" family only).
     #[serde(default)]
     pub cert_scaled_family: bool,
+    /// clarabel's tol_ktratio (its default 1e-6, `SolveOptions::tol_ktratio`).
+    #[serde(default = "default_ktratio")]
+    pub solver_tol_ktratio: f64,
+    /// Trust region of Algorithm 1's SDP round K_c, scaled coefficient units
+    /// (`SolveOptions::trust_radius`; docs/mivida-design.md). 0 (default): none.
+    #[serde(default)]
+    pub trust_radius: f64,
+    /// Variable scaling of Algorithm 1's SDPs (`SolveOptions::var_scale`; not
+    /// Algorithm 2's): the coefficients and the lifted locals are solved for
+    /// in units of this. 0 (default): none.
+    #[serde(default)]
+    pub var_scale: f64,
 }
 
 fn default_tol() -> f64 {
     1e-8
+}
+
+fn default_ktratio() -> f64 {
+    1e-6
 }
 
 fn default_lifted() -> bool {
@@ -183,6 +199,7 @@ impl MividaDesignConfig {
             ("alg2_eta_max_hz", c.alg2_eta_max_hz),
             ("force_limit_n", c.force_limit_n),
             ("solver_tol", c.solver_tol),
+            ("solver_tol_ktratio", c.solver_tol_ktratio),
         ] {
             pos(n, v)?;
         }
@@ -192,6 +209,11 @@ impl MividaDesignConfig {
                 "alg2_tol_hz",
                 format!("{} must be finite and ≥ 0", c.alg2_tol_hz),
             ));
+        }
+        for (name, v) in [("trust_radius", c.trust_radius), ("var_scale", c.var_scale)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(cfg_err(origin, name, format!("{v} must be finite and ≥ 0")));
+            }
         }
         if !(c.eta_ref_hz.is_finite() && c.eta_ref_hz >= 0.0) {
             return Err(cfg_err(
@@ -290,6 +312,9 @@ impl MividaDesignConfig {
             eta_ref_hz: self.eta_ref_hz,
             compact_rate: self.compact_rate,
             robust_first: self.robust_first,
+            tol_ktratio: self.solver_tol_ktratio,
+            trust_radius: self.trust_radius,
+            var_scale: self.var_scale,
             ..SolveOptions::default()
         }
     }
@@ -793,7 +818,9 @@ pub fn run(
         "frf": frf_path.display().to_string(),
         "order": cfg.order,
         "sdp": {"lifted": cfg.lifted, "kkt_solver": cfg.kkt_solver, "chordal": cfg.chordal,
-            "robust_first": cfg.robust_first, "alg1_from_norate": cfg.alg1_from_norate},
+            "robust_first": cfg.robust_first, "alg1_from_norate": cfg.alg1_from_norate,
+            "solver_tol_ktratio": cfg.solver_tol_ktratio, "trust_radius": cfg.trust_radius,
+            "var_scale": cfg.var_scale},
         "metrics": {
             "eta_norate": norate.eta_hz,
             "eta_alg1": alg1.eta_hz,

@@ -162,6 +162,27 @@ pub fn build_sdp(
         }
     }
     sdp.add_real_lmi(&f0, &fj);
+    // Trust region |coefficient − K_c's| ≤ R (SolveOptions::trust_radius).
+    let r = cfg.solve.trust_radius;
+    if r > 0.0 {
+        let mut rows = Vec::with_capacity(2 * (2 * l.n + 1) * m * m);
+        for i in 0..=l.n {
+            for a in 0..m {
+                for b in 0..m {
+                    let mut cols = vec![(l.x(i, a, b), kc.x[i][(a, b)])];
+                    if i >= 1 {
+                        cols.push((l.y(i, a, b), kc.y[i][(a, b)]));
+                    }
+                    for (col, c) in cols {
+                        // R − (x − c) ≥ 0 and R + (x − c) ≥ 0.
+                        rows.push((r + c, vec![(col, -1.0)]));
+                        rows.push((r - c, vec![(col, 1.0)]));
+                    }
+                }
+            }
+        }
+        sdp.add_ges(&rows);
+    }
     sdp
 }
 
@@ -482,12 +503,15 @@ mod tests {
         let order = 3;
         let l = Layout { m: 3, n: order };
         let mut eta = Vec::new();
-        // Direct, lifted, and lifted with τ = η_ref² t (η_ref = 2 Hz).
-        for (lifted, eta_ref_hz, compact_rate) in [
-            (false, 0.0, false),
-            (true, 0.0, false),
-            (true, 2.0, false),
-            (true, 2.0, true),
+        // Direct, lifted, lifted with τ = η_ref² t (η_ref = 2 Hz), compact,
+        // and with the variable scaling and an inactive trust region (the
+        // coefficients stay well inside R = 10⁴ here).
+        for (lifted, eta_ref_hz, compact_rate, var_scale, trust_radius) in [
+            (false, 0.0, false, 0.0, 0.0),
+            (true, 0.0, false, 0.0, 0.0),
+            (true, 2.0, false, 0.0, 0.0),
+            (true, 2.0, true, 0.0, 0.0),
+            (true, 2.0, false, 100.0, 1e4),
         ] {
             let cfg = Alg1Config {
                 order,
@@ -506,6 +530,8 @@ mod tests {
                     lifted,
                     eta_ref_hz,
                     compact_rate,
+                    var_scale,
+                    trust_radius,
                     ..SolveOptions::default()
                 },
             };
@@ -533,6 +559,7 @@ mod tests {
             ("lifted", eta[1]),
             ("lifted, scaled", eta[2]),
             ("lifted, scaled, compact", eta[3]),
+            ("lifted, scaled, var_scale, trust region", eta[4]),
         ] {
             let rel = (eta[0] - e).abs() / eta[0];
             assert!(rel < 1e-5, "η direct {} vs {name} {e}: {rel:.2e}", eta[0]);

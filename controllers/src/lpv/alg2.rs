@@ -217,6 +217,11 @@ fn feasibility(
     sdp.add_ge(1.0, &[(s_idx, -1.0)]);
     let mut q = vec![0.0; nvar];
     q[s_idx] = -1.0;
+    // The multipliers are trace-normalised (O(1)): no variable scaling here.
+    let opt = SolveOptions {
+        var_scale: 0.0,
+        ..opt
+    };
     let sol = sdp.solve(&q, opt)?;
     let x = &sol.x;
     let mat = |basis: &[DMatrix<f64>], off: usize| -> DMatrix<f64> {

@@ -45,6 +45,8 @@ pub struct SdpSolution {
     pub gap_rel: f64,
     /// Attempts that failed before this one (numerical retries, [`Sdp::solve`]).
     pub retries: u32,
+    /// The dual point z (one entry per constraint row), for [`Sdp::dual_check`].
+    pub z: Vec<f64>,
 }
 
 /// Independent check of a primal point against the constraints as built
@@ -55,6 +57,43 @@ pub struct PrimalCheck {
     pub min_psd_eig: f64,
     /// Largest |b − Ax| over the equality rows.
     pub max_eq_residual: f64,
+}
+
+/// Independent check of a dual point ([`Sdp::dual_check`]).
+#[derive(Debug, Clone, Copy)]
+pub struct DualCheck {
+    /// Largest |Aᵀz + q| (0 at a dual-feasible z).
+    pub max_abs_residual: f64,
+    /// ‖Aᵀz + q‖₂.
+    pub residual_norm: f64,
+    /// The dual objective −bᵀz (a lower bound on qᵀx only when the residual is 0).
+    pub dual_obj: f64,
+    /// ‖z‖₂.
+    pub norm_z: f64,
+    /// Smallest eigenvalue of z over the PSD cones (and smallest entry of the
+    /// nonnegative ones): ≥ 0 in the dual cone.
+    pub min_cone_eig: f64,
+}
+
+/// Smallest eigenvalue of the n×n symmetric matrix with svec `v`.
+fn min_svec_eig(n: usize, v: &[f64]) -> f64 {
+    let mut m = DMatrix::<f64>::zeros(n, n);
+    let mut k = 0;
+    for col in 0..n {
+        for row in 0..=col {
+            let x = if row == col {
+                v[k]
+            } else {
+                v[k] / std::f64::consts::SQRT_2
+            };
+            m[(row, col)] = x;
+            m[(col, row)] = x;
+            k += 1;
+        }
+    }
+    m.symmetric_eigenvalues()
+        .iter()
+        .fold(f64::INFINITY, |a, &b| a.min(b))
 }
 
 /// Solver options.
@@ -93,6 +132,24 @@ pub struct SolveOptions {
     /// first attempt with the defaults failed (NumericalError) and solved on
     /// the robust retry (docs/mivida-design.md).
     pub robust_first: bool,
+    /// clarabel's `tol_ktratio` (its default 1e-6): the κ/τ ratio below which
+    /// a point with small residuals and gap counts as solved.
+    pub tol_ktratio: f64,
+    /// Trust region R of Algorithm 1's SDP, in the scaled units of its
+    /// coefficients: |Xᵢ(a,b) − X_c,ᵢ(a,b)| ≤ R and |Yᵢ(a,b) − Y_c,ᵢ(a,b)| ≤ R
+    /// (i ≥ 1) as 2(2n + 1)m² linear rows ([`super::alg1::build_sdp`]). It bounds
+    /// the feasible set, so that the dual has an interior and clarabel's
+    /// residuals (relative to ‖x‖, ‖z‖) certify the gap. Legitimate only where
+    /// it is inactive at the optimum (docs/mivida-design.md: η unchanged when
+    /// R is doubled). 0 (default): no trust region.
+    pub trust_radius: f64,
+    /// Variable scaling: every column outside the objective (q_j = 0) is
+    /// solved for as x̃_j = x_j / var_scale. clarabel's residuals are relative
+    /// to ‖x‖, and Algorithm 1's coefficients and local X(e^{jω}), Y(e^{jω})
+    /// reach 10²–10³ (scaled units, order 8) beside t ≈ 5e-3: without it the
+    /// dual residual hides a gap error rᵀx of the order of t itself
+    /// (docs/mivida-design.md). 0 or 1 (default 0): unscaled.
+    pub var_scale: f64,
 }
 
 /// clarabel's direct KKT solver (`direct_solve_method`).
@@ -130,6 +187,9 @@ impl Default for SolveOptions {
             eta_ref_hz: 0.0,
             compact_rate: false,
             robust_first: false,
+            tol_ktratio: 1e-6,
+            trust_radius: 0.0,
+            var_scale: 0.0,
         }
     }
 }
@@ -276,6 +336,71 @@ impl Sdp {
         self.cones.push(SupportedConeT::NonnegativeConeT(1));
     }
 
+    /// A block of inequalities b₀ + Σ aⱼ xⱼ ≥ 0, one per row (one nonnegative cone).
+    pub fn add_ges(&mut self, rows: &[(f64, Vec<(usize, f64)>)]) {
+        if rows.is_empty() {
+            return;
+        }
+        for (b0, row) in rows {
+            let r = self.b.len();
+            for &(j, v) in row {
+                if v != 0.0 {
+                    self.ii.push(r);
+                    self.jj.push(j);
+                    self.vv.push(-v);
+                }
+            }
+            self.b.push(*b0);
+        }
+        self.cones
+            .push(SupportedConeT::NonnegativeConeT(rows.len()));
+    }
+
+    /// Independent check of a dual point z against the problem as built: the
+    /// dual of min qᵀx s.t. b − Ax ∈ K is max −bᵀz s.t. Aᵀz + q = 0, z ∈ K*
+    /// (K self-dual here). clarabel's dual residual is relative to
+    /// max(1, ‖q‖ + ‖x‖ + ‖z‖), so a large ‖z‖ hides an absolute residual
+    /// r = Aᵀz + q whose term rᵀx makes the reported gap no certificate:
+    /// qᵀx − (−bᵀz) = zᵀs − rᵀx.
+    pub fn dual_check(&self, q: &[f64], z: &[f64]) -> DualCheck {
+        let mut r = q.to_vec();
+        for ((&i, &j), &v) in self.ii.iter().zip(&self.jj).zip(&self.vv) {
+            if let (Some(rj), Some(zi)) = (r.get_mut(j), z.get(i)) {
+                *rj += v * zi;
+            }
+        }
+        let dual_obj = -self.b.iter().zip(z).map(|(b, z)| b * z).sum::<f64>();
+        let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let mut min_eig = f64::INFINITY;
+        let mut r0 = 0;
+        for c in &self.cones {
+            match c {
+                SupportedConeT::PSDTriangleConeT(n) => {
+                    let len = n * (n + 1) / 2;
+                    if let Some(zc) = z.get(r0..r0 + len) {
+                        min_eig = min_eig.min(min_svec_eig(*n, zc));
+                    }
+                    r0 += len;
+                }
+                SupportedConeT::ZeroConeT(n) => r0 += n,
+                SupportedConeT::NonnegativeConeT(n) => {
+                    for v in z.get(r0..r0 + n).unwrap_or(&[]) {
+                        min_eig = min_eig.min(*v);
+                    }
+                    r0 += n;
+                }
+                _ => {}
+            }
+        }
+        DualCheck {
+            max_abs_residual: r.iter().fold(0.0, |a: f64, v| a.max(v.abs())),
+            residual_norm: norm(&r),
+            dual_obj,
+            norm_z: norm(z),
+            min_cone_eig: min_eig,
+        }
+    }
+
     /// The slack F(x) = b − Ax checked cone by cone: smallest eigenvalue of
     /// every PSD cone and the largest equality residual.
     pub fn check(&self, x: &[f64]) -> PrimalCheck {
@@ -295,24 +420,7 @@ impl Sdp {
                 SupportedConeT::PSDTriangleConeT(n) => {
                     let n = *n;
                     let len = n * (n + 1) / 2;
-                    let mut m = DMatrix::<f64>::zeros(n, n);
-                    let mut k = r0;
-                    for col in 0..n {
-                        for row in 0..=col {
-                            let v = if row == col {
-                                r[k]
-                            } else {
-                                r[k] / std::f64::consts::SQRT_2
-                            };
-                            m[(row, col)] = v;
-                            m[(col, row)] = v;
-                            k += 1;
-                        }
-                    }
-                    let e = m
-                        .symmetric_eigenvalues()
-                        .iter()
-                        .fold(f64::INFINITY, |a, &b| a.min(b));
+                    let e = min_svec_eig(n, &r[r0..r0 + len]);
                     out.min_psd_eig = out.min_psd_eig.min(e);
                     r0 += len;
                 }
@@ -369,8 +477,24 @@ impl Sdp {
     ) -> Result<SdpSolution, (LpvError, bool)> {
         let n = self.nvar;
         let m = self.b.len();
-        let a =
-            CscMatrix::new_from_triplets(m, n, self.ii.clone(), self.jj.clone(), self.vv.clone());
+        // x = d ⊙ x̃: the columns outside the objective scaled by var_scale.
+        let d: Vec<f64> = (0..n)
+            .map(|j| {
+                if opt.var_scale > 0.0 && q.get(j).is_some_and(|v| *v == 0.0) {
+                    opt.var_scale
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let vv: Vec<f64> = self
+            .vv
+            .iter()
+            .zip(&self.jj)
+            .map(|(v, &j)| v * d[j])
+            .collect();
+        let qs: Vec<f64> = q.iter().zip(&d).map(|(a, b)| a * b).collect();
+        let a = CscMatrix::new_from_triplets(m, n, self.ii.clone(), self.jj.clone(), vv);
         let p = CscMatrix::<f64>::zeros((n, n));
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
@@ -381,18 +505,19 @@ impl Sdp {
             .tol_feas(opt.tol_feas)
             .tol_gap_abs(opt.tol_gap)
             .tol_gap_rel(opt.tol_gap)
+            .tol_ktratio(opt.tol_ktratio)
             .static_regularization_constant(if robust { 1e-6 } else { 1e-8 })
             .equilibrate_max_iter(if robust { 50 } else { 10 })
             .build()
             .map_err(|e| (LpvError::Solver(format!("settings: {e}")), false))?;
-        let mut s = DefaultSolver::new(&p, q, &a, &self.b, &self.cones, settings)
+        let mut s = DefaultSolver::new(&p, &qs, &a, &self.b, &self.cones, settings)
             .map_err(|e| (LpvError::Solver(format!("setup: {e}")), false))?;
         s.solve();
         let st = s.solution.status;
         let info = &s.info;
         match st {
             SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(SdpSolution {
-                x: s.solution.x.clone(),
+                x: s.solution.x.iter().zip(&d).map(|(x, d)| x * d).collect(),
                 status: format!("{st:?}"),
                 iterations: s.solution.iterations,
                 solve_s: s.solution.solve_time,
@@ -401,6 +526,7 @@ impl Sdp {
                 gap_abs: info.gap_abs,
                 gap_rel: info.gap_rel,
                 retries: 0,
+                z: s.solution.z.clone(),
             }),
             other => Err((
                 LpvError::Solver(format!(
@@ -460,5 +586,35 @@ mod tests {
         assert!(sdp.check(&sol.x).min_psd_eig.abs() < 1e-6);
         let low = sdp.check(&[want - 0.1]).min_psd_eig;
         assert!((low + 0.1).abs() < 1e-9, "{low}");
+    }
+
+    #[test]
+    fn dual_check_and_var_scale() {
+        // min t s.t. [[t, x], [x, 1]] ⪰ 0 (t ≥ x²), x − 3 ≥ 0 → t = 9 at x = 3;
+        // the dual of the inequality row is the multiplier 2x = 6.
+        let e = |r: usize, c: usize| {
+            let mut m = DMatrix::<f64>::zeros(2, 2);
+            m[(r, c)] = 1.0;
+            m[(c, r)] = 1.0;
+            m * if r == c { 1.0 } else { 0.5 }
+        };
+        let mut sdp = Sdp::new(2);
+        sdp.add_real_lmi(&e(1, 1), &[(0, e(0, 0)), (1, e(0, 1) * 2.0)]);
+        sdp.add_ge(-3.0, &[(1, 1.0)]);
+        let q = [1.0, 0.0];
+        for var_scale in [0.0, 1000.0] {
+            let opt = SolveOptions {
+                var_scale,
+                ..SolveOptions::default()
+            };
+            let sol = sdp.solve(&q, opt).unwrap();
+            assert!((sol.x[0] - 9.0).abs() < 1e-6, "{var_scale}: {:?}", sol.x);
+            assert!((sol.x[1] - 3.0).abs() < 1e-6, "{var_scale}: {:?}", sol.x);
+            let d = sdp.dual_check(&q, &sol.z);
+            assert!((d.dual_obj - 9.0).abs() < 1e-6, "{var_scale}: {d:?}");
+            assert!(d.max_abs_residual < 1e-6, "{var_scale}: {d:?}");
+            assert!(d.min_cone_eig > -1e-9, "{var_scale}: {d:?}");
+            assert!((sol.z[3] - 6.0).abs() < 1e-3, "{var_scale}: {:?}", sol.z);
+        }
     }
 }
