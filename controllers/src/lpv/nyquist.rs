@@ -326,42 +326,56 @@ mod tests {
             .count() as i64
     }
 
+    /// N at ρ̄ = 60 Hz, β = 0.997, 1 kHz.
+    fn notch60() -> Notch {
+        Notch {
+            beta: 0.997,
+            rho_bar_hz: 60.0,
+            ts_s: 1e-3,
+        }
+    }
+
+    /// (g, pole, ρ, K) for K = g·I (stable) and K = g/(1 − 1.05z⁻¹)·I (one
+    /// unstable pole per channel), each gain, at ρ = 45, 60, 75 Hz.
+    fn gain_cases(gains: &[f64]) -> Vec<(f64, f64, f64, Controller)> {
+        let mut out = Vec::new();
+        for pole in [0.0, 1.05] {
+            for &g in gains {
+                let mut k = Controller::zero(2, 1);
+                k.x[0] = DMatrix::identity(2, 2) * g;
+                k.y[1] = DMatrix::identity(2, 2) * (-pole);
+                for rho in [45.0, 60.0, 75.0] {
+                    out.push((g, pole, rho, k.clone()));
+                }
+            }
+        }
+        out
+    }
+
     #[test]
     fn nyquist_count_agrees_with_closed_loop_eigenvalues() {
         let ts = 1e-3;
         let ss = plant();
-        let notch = Notch {
-            beta: 0.997,
-            rho_bar_hz: 60.0,
-            ts_s: ts,
-        };
+        let notch = notch60();
         let grid: Vec<f64> = (1..500).map(|f| f as f64).collect();
         let p_at = |f: f64| frf(&ss, f, ts);
         let cfg = NyquistConfig::default();
         let mut seen_unstable = false;
         let mut seen_stable = false;
-        // K = g·I (stable), and K = g/(1 − 1.05z⁻¹)·I (one unstable pole per channel).
-        for (order, pole) in [(1usize, 0.0), (1, 1.05)] {
-            for g in [1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2] {
-                let mut k = Controller::zero(2, order);
-                k.x[0] = DMatrix::identity(2, 2) * g;
-                k.y[1] = DMatrix::identity(2, 2) * (-pole);
-                for rho in [45.0, 60.0, 75.0] {
-                    let z_eig = eig_unstable(&ss, &k, &notch, rho);
-                    match nyquist_count(&notch, rho, &k, &p_at, &grid, &cfg) {
-                        Ok(n) => {
-                            assert_eq!(
-                                n.closed_loop_unstable, z_eig,
-                                "g {g}, pole {pole}, ρ {rho}: Nyquist {n:?}, eigenvalues {z_eig}"
-                            );
-                            seen_unstable |= z_eig > 0;
-                            seen_stable |= z_eig == 0;
-                        }
-                        // Refusing is allowed only for a loop too large at
-                        // the band edges; it must never happen for small g.
-                        Err(e) => assert!(g > 1e-3, "g {g}: {e}"),
-                    }
+        for (g, pole, rho, k) in gain_cases(&[1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2]) {
+            let z_eig = eig_unstable(&ss, &k, &notch, rho);
+            match nyquist_count(&notch, rho, &k, &p_at, &grid, &cfg) {
+                Ok(n) => {
+                    assert_eq!(
+                        n.closed_loop_unstable, z_eig,
+                        "g {g}, pole {pole}, ρ {rho}: Nyquist {n:?}, eigenvalues {z_eig}"
+                    );
+                    seen_unstable |= z_eig > 0;
+                    seen_stable |= z_eig == 0;
                 }
+                // Refusing is allowed only for a loop too large at
+                // the band edges; it must never happen for small g.
+                Err(e) => assert!(g > 1e-3, "g {g}: {e}"),
             }
         }
         assert!(seen_unstable && seen_stable, "both verdicts exercised");
@@ -371,11 +385,7 @@ mod tests {
     fn held_edges_count_the_loops_the_small_loop_assumption_refuses() {
         let ts = 1e-3;
         let ss = plant();
-        let notch = Notch {
-            beta: 0.997,
-            rho_bar_hz: 60.0,
-            ts_s: ts,
-        };
+        let notch = notch60();
         // The data's lines 1 … 499 Hz; p_at holds the edge lines outside
         // them, as DesignData::at does.
         let grid: Vec<f64> = (1..500).map(|f| f as f64).collect();
@@ -385,25 +395,17 @@ mod tests {
             ..NyquistConfig::default()
         };
         let (mut counted_only_held, mut checked) = (0, 0);
-        for (order, pole) in [(1usize, 0.0), (1, 1.05)] {
-            for g in [1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3] {
-                let mut k = Controller::zero(2, order);
-                k.x[0] = DMatrix::identity(2, 2) * g;
-                k.y[1] = DMatrix::identity(2, 2) * (-pole);
-                for rho in [45.0, 60.0, 75.0] {
-                    let z_eig = eig_unstable(&ss, &k, &notch, rho);
-                    let assumed =
-                        nyquist_count(&notch, rho, &k, &p_at, &grid, &NyquistConfig::default());
-                    if let Ok(n) = nyquist_count(&notch, rho, &k, &p_at, &grid, &held) {
-                        assert_eq!(
-                            n.closed_loop_unstable, z_eig,
-                            "g {g}, pole {pole}, ρ {rho}: held-edge Nyquist {n:?}, eigenvalues {z_eig}"
-                        );
-                        assert_eq!(n.edge_held, [true, true]);
-                        checked += 1;
-                        counted_only_held += usize::from(assumed.is_err());
-                    }
-                }
+        for (g, pole, rho, k) in gain_cases(&[1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3]) {
+            let z_eig = eig_unstable(&ss, &k, &notch, rho);
+            let assumed = nyquist_count(&notch, rho, &k, &p_at, &grid, &NyquistConfig::default());
+            if let Ok(n) = nyquist_count(&notch, rho, &k, &p_at, &grid, &held) {
+                assert_eq!(
+                    n.closed_loop_unstable, z_eig,
+                    "g {g}, pole {pole}, ρ {rho}: held-edge Nyquist {n:?}, eigenvalues {z_eig}"
+                );
+                assert_eq!(n.edge_held, [true, true]);
+                checked += 1;
+                counted_only_held += usize::from(assumed.is_err());
             }
         }
         assert!(
@@ -416,11 +418,7 @@ mod tests {
     fn refuses_a_grid_that_cannot_resolve_the_phase() {
         let ts = 1e-3;
         let ss = plant();
-        let notch = Notch {
-            beta: 0.997,
-            rho_bar_hz: 60.0,
-            ts_s: ts,
-        };
+        let notch = notch60();
         let p_at = |f: f64| frf(&ss, f, ts);
         let mut k = Controller::zero(2, 1);
         k.x[0] = DMatrix::identity(2, 2) * 1e-2;
