@@ -206,8 +206,19 @@ fn poor_coherence_refused_with_where_and_what_to_do() {
 }
 
 fn identify_fin_servo(dir: &std::path::Path) -> std::process::Output {
+    identify_fin_servo_with(dir, "4", "2", &[])
+}
+
+/// `bench identify fin-servo` (angle command → angle) with these periods,
+/// transient periods and extra arguments.
+fn identify_fin_servo_with(
+    dir: &std::path::Path,
+    periods: &str,
+    transient: &str,
+    extra: &[&str],
+) -> std::process::Output {
     let out = dir.to_string_lossy().to_string();
-    common::bench(&[
+    let mut args = vec![
         "identify",
         "fin-servo",
         "--sim-time",
@@ -217,14 +228,16 @@ fn identify_fin_servo(dir: &std::path::Path) -> std::process::Output {
         "--outputs",
         "fin_angle_rad",
         "--periods",
-        "4",
+        periods,
         "--transient",
-        "2",
+        transient,
         "--amplitude",
         "0.02",
         "--out",
         &out,
-    ])
+    ];
+    args.extend_from_slice(extra);
+    common::bench(&args)
 }
 
 #[test]
@@ -303,27 +316,7 @@ fn identify_over_the_simulated_bus_writes_every_output_and_scipy_agrees() {
 fn period_samples_sets_the_line_spacing_and_the_servo_still_identifies() {
     // 2000 samples per period at 1 kHz: lines 0.5 Hz apart, 0.5 … 499.5 Hz.
     let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().to_string_lossy().to_string();
-    let o = common::bench(&[
-        "identify",
-        "fin-servo",
-        "--sim-time",
-        "--quiet",
-        "--inputs",
-        "fin_angle_cmd_rad",
-        "--outputs",
-        "fin_angle_rad",
-        "--periods",
-        "3",
-        "--transient",
-        "1",
-        "--period-samples",
-        "2000",
-        "--amplitude",
-        "0.02",
-        "--out",
-        &out,
-    ]);
+    let o = identify_fin_servo_with(dir.path(), "3", "1", &["--period-samples", "2000"]);
     assert!(o.status.success(), "{}", common::text(&o));
     let frf = calibration::frf_file::load(&dir.path().join("frf.json")).expect("frf.json loads");
     let f = &frf.frequencies_hz;
