@@ -401,6 +401,18 @@ fn open_loop_gust_rings_at_the_linearised_short_period() {
     );
 }
 
+/// `bench run SCENARIO --sim-time --quiet --out DIR`.
+fn run_sim(scenario: &str, out: &std::path::Path) -> std::process::Output {
+    bench(&[
+        "run",
+        scenario,
+        "--sim-time",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 /// The gain-scheduled autopilot over the simulated bus (scenario
 /// autopilot-steps): every metric bound of the scenario holds, the flight
 /// crossed the whole envelope (Mach 3 → 1.5, so every overlap of law (26)),
@@ -408,14 +420,7 @@ fn open_loop_gust_rings_at_the_linearised_short_period() {
 #[test]
 fn autopilot_steps_fly_the_envelope_within_bounds() {
     let d = tempfile::tempdir().unwrap();
-    let o = bench(&[
-        "run",
-        "autopilot-steps",
-        "--sim-time",
-        "--quiet",
-        "--out",
-        d.path().to_str().unwrap(),
-    ]);
+    let o = run_sim("autopilot-steps", d.path());
     assert!(o.status.success(), "{}", text(&o));
     let s = summary(d.path());
     let m = &s["metrics"];
@@ -501,14 +506,7 @@ fn signal(dir: &std::path::Path, topic_end: &str, field: &str) -> Vec<(f64, f64)
 #[test]
 fn autopilot_rejects_the_wind_gust_within_a_second() {
     let d = tempfile::tempdir().unwrap();
-    let o = bench(&[
-        "run",
-        "autopilot-wind",
-        "--sim-time",
-        "--quiet",
-        "--out",
-        d.path().to_str().unwrap(),
-    ]);
+    let o = run_sim("autopilot-wind", d.path());
     assert!(o.status.success(), "{}", text(&o));
     let s = summary(d.path());
     assert_eq!(
@@ -748,14 +746,7 @@ fn autopilot_tables_file_round_trips_and_is_refused_for_other_inputs() {
 #[test]
 fn autopilot_steps_held_reach_the_steady_state_within_half_a_percent() {
     let d = tempfile::tempdir().unwrap();
-    let o = bench(&[
-        "run",
-        "autopilot-steps-long",
-        "--sim-time",
-        "--quiet",
-        "--out",
-        d.path().to_str().unwrap(),
-    ]);
+    let o = run_sim("autopilot-steps-long", d.path());
     assert!(o.status.success(), "{}", text(&o));
     let m = &summary(d.path())["metrics"];
     for name in [
